@@ -1,0 +1,1 @@
+"""Talking to a Turbo PMAC2: wire codec, transports, typed commands and the guard, programs."""
