@@ -20,6 +20,12 @@ machine:
     - {name: right_slider_1, kind: slider, motor: 4, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_slider_2, kind: slider, motor: 5, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350629.15, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
+  # The nominal mechanism (PLANT.md): what the controller's model M̂, Ĉ, Ĝ and the trajectory's
+  # inverse kinematics believe. The emulated plant perturbs it by plant.model_error.
+  #   link1/link2 m, slider_spacing m (x of slider 2), wheel_ratio θ = φ / wheel_ratio,
+  #   lead m/turn, reducer wheel gear ratio; masses kg, load_com m, inertias kg·m², gravity m/s²
+  geometry: {link1: 0.495, link2: 0.72, slider_spacing: 0.60, wheel_ratio: 3.0, lead: 0.01, reducer: 20.0}
+  masses: {slider: 4.0, reflected: 30.0, link1: 2.5, link2: 3.5, carrier: 8.0, load: 25.0, load_com: 0.10, load_inertia: 1.2, wheel_inertia: 0.46, gravity: 9.81}
 
 controller:
   # Which law runs: iftstsmc | ftstsmc | ftstsmc1 | ftsmc | pd. The gain sets below are the
@@ -108,8 +114,6 @@ plant:
   # studies; never tune it to favour a controller.
   seed: 0
   uncertainty_scale: 1.0        # κ: multiplies friction, external disturbance and bath forces
-  geometry: {link1: 0.495, link2: 0.72, slider_spacing: 0.60, wheel_ratio: 3.0, lead: 0.01, reducer: 20.0}
-  masses: {slider: 4.0, reflected: 30.0, link1: 2.5, link2: 3.5, carrier: 8.0, load: 25.0, load_com: 0.10, load_inertia: 1.2, wheel_inertia: 0.46, gravity: 9.81}
   coupling: {k_lin: 5.0e4, c_lin: 1.0e3, k_rot: 1.0e4, c_rot: 100.0}
   friction: {slider_viscous: 80.0, slider_coulomb: 30.0, slider_vs: 0.005, wheel_viscous: 0.1, wheel_coulomb: 0.3, wheel_vs: 0.01}
   disturbance:
