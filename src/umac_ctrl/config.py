@@ -1,0 +1,833 @@
+"""The service configuration: YAML in, validated frozen dataclasses out.
+
+``load_config(path)`` returns a ``Config`` whose attribute path is the YAML key path
+(``cfg.controller.iftstsmc.k1``, ``cfg.machine.joints[2].motor``). Each key's rule and, where
+a key may be omitted, its default live once, in the field declarations below; the YAML files'
+comments repeat them. Every problem in a file is reported in one ``ConfigError``, one line
+each: ``FILE: dotted.key: expected …, got …``.
+
+Required sections: all eight for an emulator config; for ``transport.target: umac`` the
+``plant`` section (emulator only) may be left out.
+"""
+
+# RUF009 assumes a call in a field default builds a shared default value; key() returns a
+# dataclasses.Field (the rule and raw default live in its metadata), so it does not apply.
+# ruff: noqa: RUF009
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import itertools
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
+import yaml
+
+from umac_ctrl.errors import ConfigError, UsageError
+from umac_ctrl.validation import (
+    BAD,
+    Checker,
+    Context,
+    Invalid,
+    Reported,
+    choice,
+    fail,
+    flag,
+    identifier,
+    integer,
+    interval,
+    join,
+    key,
+    list_of,
+    non_negative,
+    number,
+    optional,
+    per_joint,
+    positive,
+    section,
+    show,
+    text,
+    yaml_fields,
+)
+
+CONTROLLERS = ("iftstsmc", "ftstsmc", "ftstsmc1", "ftsmc", "pd")
+#: Turbo PMAC baud rates selectable through I54 (0..15); 38400 is the common setting.
+SERIAL_BAUDS = (600, 900, 1200, 1800, 2400, 3600, 4800, 7200, 9600, 14400, 19200, 28800,
+                38400, 57600, 76800, 115200)
+DEFAULT_SERIAL_BAUD = 38400
+#: Node count of the default RBF centres (CONTROL.md), needed to check a w0 given without centres.
+DEFAULT_RBF_NODES = 5
+#: The joint kinds the electro-coating cycle drives, per side (PLANT.md).
+CYCLE_SIDE = ("slider", "slider", "wheel")
+
+_finite = number()
+
+
+# =========================================================================== machine
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One active joint, in PMAC motor order."""
+
+    name: str = key(identifier)
+    kind: str = key(choice("slider", "wheel"))
+    motor: int = key(integer(1, 32, why="a Turbo PMAC motor number"))
+    counts_per_unit: float = key(positive())
+    output_scale: float = key(positive())
+    limits: tuple[float, float] = key(interval(_finite))
+    max_velocity: float = key(positive())
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Nominal mechanism dimensions (PLANT.md)."""
+
+    link1: float = key(positive())
+    link2: float = key(positive())
+    slider_spacing: float = key(positive())
+    wheel_ratio: float = key(positive())
+    lead: float = key(positive())
+    reducer: float = key(positive())
+
+
+@dataclass(frozen=True)
+class Masses:
+    """Nominal masses and inertias (PLANT.md)."""
+
+    slider: float = key(positive())
+    reflected: float = key(non_negative())
+    link1: float = key(non_negative())
+    link2: float = key(non_negative())
+    carrier: float = key(non_negative())
+    load: float = key(non_negative())
+    load_com: float = key(non_negative())
+    load_inertia: float = key(non_negative())
+    wheel_inertia: float = key(positive())
+    gravity: float = key(non_negative())
+
+
+def _joints(value: Any, path: str, ctx: Context) -> tuple[Joint, ...]:
+    joints = ctx.check(list_of(section(Joint), max_len=32), value, path)
+    # Uniqueness is checked on the raw entries, so a duplicate is reported even when another
+    # key of the same joint is wrong.
+    duplicates = False
+    for attr in ("motor", "name"):
+        seen: dict[Any, int] = {}
+        for i, item in enumerate(value if isinstance(value, list) else []):
+            item_value = item.get(attr) if isinstance(item, dict) else None
+            if isinstance(item_value, bool) or not isinstance(item_value, int | str):
+                continue
+            if item_value in seen:
+                duplicates = True
+                ctx.add(f"{path}[{i}].{attr}", f"expected a unique {attr}, got "
+                        f"{show(item_value)} (already used by {path}[{seen[item_value]}])")
+            else:
+                seen[item_value] = i
+    if joints is BAD or duplicates:
+        raise Reported
+    return joints
+
+
+_joints.expected = "a list of 1 to 32 joints"
+
+
+@dataclass(frozen=True)
+class Machine:
+    """The machine: joints in motor order and the nominal mechanism."""
+
+    joints: tuple[Joint, ...] = key(_joints)
+    geometry: Geometry = key(section(Geometry))
+    masses: Masses = key(section(Masses))
+
+
+# =========================================================================== controller
+
+_k = positive()
+_eps = positive(why="the |e| floor of CONTROL.md")
+_alpha = number(0, 1, lo_open=True, hi_open=True, why="CONTROL.md: 0 < alpha < 1")
+_w_law = choice("paper", "uniform")
+
+
+def _gain(check: Checker) -> Any:
+    """A gain key: scalar or per-joint list; omitted/null means the law's default."""
+    return key(optional(per_joint(check, expand=False)), default=None)
+
+
+def _setting(check: Checker) -> Any:
+    """A non-gain controller key; omitted/null means the law's default."""
+    return key(optional(check), default=None)
+
+
+@dataclass(frozen=True)
+class FtsmcGains:
+    """Classical finite-time SMC (CONTROL.md); null = the law's default."""
+
+    lam: float | tuple[float, ...] | None = _gain(_k)
+    gamma: float | tuple[float, ...] | None = _gain(
+        number(0, 1, lo_open=True, hi_open=True, why="CONTROL.md: 0 < gamma < 1"))
+    eta: float | tuple[float, ...] | None = _gain(_k)
+    ks: float | tuple[float, ...] | None = _gain(_k)
+    eps: float | tuple[float, ...] | None = _gain(_eps)
+
+
+@dataclass(frozen=True)
+class FtstsmcGains:
+    """FTSTSMC, paper eqs. (7), (11), (12); null = the law's default."""
+
+    k1: float | tuple[float, ...] | None = _gain(_k)
+    k2: float | tuple[float, ...] | None = _gain(_k)
+    k3: float | tuple[float, ...] | None = _gain(_k)
+    k4: float | tuple[float, ...] | None = _gain(_k)
+    rho: float | tuple[float, ...] | None = _gain(non_negative())
+    alpha: float | tuple[float, ...] | None = _gain(_alpha)
+    beta: float | tuple[float, ...] | None = _gain(
+        number(1, lo_open=True, why="CONTROL.md: beta > 1 for fixed-time sliding"))
+    eps: float | tuple[float, ...] | None = _gain(_eps)
+    w_law: str | None = _setting(_w_law)
+
+
+@dataclass(frozen=True)
+class Ftstsmc1Gains:
+    """FTSTSMC-1, linear surface with a fixed-time reaching law; null = the law's default."""
+
+    c: float | tuple[float, ...] | None = _gain(_k)
+    k1: float | tuple[float, ...] | None = _gain(_k)
+    k2: float | tuple[float, ...] | None = _gain(_k)
+    k3: float | tuple[float, ...] | None = _gain(_k)
+    k4: float | tuple[float, ...] | None = _gain(_k)
+
+
+def _centre(value: Any, path: str, ctx: Context) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        fail(_centre.expected, value)
+    return list_of(_finite, min_len=2, max_len=2)(value, path, ctx)
+
+
+_centre.expected = "a centre [z_q, z_v] of 2 numbers"
+
+
+@dataclass(frozen=True)
+class IftstsmcGains:
+    """IFTSTSMC, paper eqs. (17), (18) and section 3.2; null = the law's default."""
+
+    k1: float | tuple[float, ...] | None = _gain(_k)
+    k2: float | tuple[float, ...] | None = _gain(_k)
+    k3: float | tuple[float, ...] | None = _gain(_k)
+    k4: float | tuple[float, ...] | None = _gain(_k)
+    alpha: float | tuple[float, ...] | None = _gain(_alpha)
+    beta: float | tuple[float, ...] | None = _gain(
+        number(1, why="CONTROL.md: beta >= 1, a_eq's |e|^(beta-1) has no floor"))
+    eps: float | tuple[float, ...] | None = _gain(_eps)
+    w_law: str | None = _setting(_w_law)
+    use_bias: bool | None = _setting(flag)
+    adapt: str | None = _setting(choice("gradient", "paper"))
+    gamma: float | tuple[float, ...] | None = _gain(positive(why="adaptation gain"))
+    leakage: float | tuple[float, ...] | None = _gain(non_negative(why="sigma-modification"))
+    w_max: float | tuple[float, ...] | None = _gain(positive(why="projection bound"))
+    width: float | None = _setting(positive(why="Gaussian width b"))
+    centres: tuple[tuple[float, float], ...] | None = _setting(list_of(_centre))
+    q_center: tuple[float, ...] | None = _setting(per_joint(_finite, expand=True))
+    q_span: tuple[float, ...] | None = _setting(per_joint(positive(), expand=True))
+    v_span: tuple[float, ...] | None = _setting(per_joint(positive(), expand=True))
+    w0: tuple[tuple[float, ...], ...] | None = _setting(list_of(list_of(_finite)))
+
+
+def _check_iftstsmc(gains: IftstsmcGains, path: str, ctx: Context) -> None:
+    if gains.w0 is None:
+        return
+    n, m = ctx.n_joints, len(gains.centres) if gains.centres is not None else DEFAULT_RBF_NODES
+    if len(gains.w0) != n:
+        ctx.add(join(path, "w0"), f"expected {n} rows (one per joint), got {len(gains.w0)}")
+    for i, row in enumerate(gains.w0):
+        if len(row) != m:
+            ctx.add(f"{join(path, 'w0')}[{i}]",
+                    f"expected {m} weights (one per RBF centre), got {len(row)}")
+
+
+@dataclass(frozen=True)
+class PdGains:
+    """Computed-torque PD; null = the law's default."""
+
+    kp: float | tuple[float, ...] | None = _gain(_k)
+    kd: float | tuple[float, ...] | None = _gain(_k)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Which law runs, and the gain set of every law (make_controller keyword arguments)."""
+
+    name: str = key(choice(*CONTROLLERS))
+    ftsmc: FtsmcGains = key(section(FtsmcGains), default={})
+    ftstsmc: FtstsmcGains = key(section(FtstsmcGains), default={})
+    ftstsmc1: Ftstsmc1Gains = key(section(Ftstsmc1Gains), default={})
+    iftstsmc: IftstsmcGains = key(section(IftstsmcGains, post=_check_iftstsmc), default={})
+    pd: PdGains = key(section(PdGains), default={})
+
+
+# =========================================================================== trajectory
+
+
+def _csv_path(value: Any, path: str, ctx: Context) -> Path:
+    text(value, path, ctx)
+    # Relative to the config file, so a config and its trajectory travel together.
+    resolved = Path(value) if Path(value).is_absolute() else ctx.base_dir / value
+    if not resolved.is_file():
+        raise Invalid(f"expected an existing CSV file, got {show(value)} ({resolved} not found)")
+    return resolved
+
+
+_csv_path.expected = "a CSV file path (relative to the config file)"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The reference trajectory and the metric windows (CONTROL.md)."""
+
+    kind: str = key(choice("electrocoating", "csv"))
+    csv_path: Path | None = key(optional(_csv_path), default=None)
+    initial_error: tuple[float, ...] = key(per_joint(_finite, expand=True), default=0.0)
+    t_ss: float = key(non_negative(), default=3.0)
+    tank_window: tuple[float, float] = key(interval(non_negative(), "[start, end]"),
+                                           default=[3.8, 6.0])
+    convergence_threshold: tuple[float, ...] = key(per_joint(positive(), expand=True),
+                                                   default=[1.0e-3, 1.0e-3, 5.0e-3])
+
+
+def _check_trajectory(traj: Trajectory, path: str, ctx: Context) -> None:
+    if traj.kind == "csv" and traj.csv_path is None:
+        ctx.add(join(path, "csv_path"), "expected a CSV file path for kind csv, got null")
+
+
+# =========================================================================== loop
+
+
+@dataclass(frozen=True)
+class Realtime:
+    """Operating-system measures for the loop thread (each is best effort, warned if refused)."""
+
+    sched_fifo: bool = key(flag, default=False)
+    priority: int = key(integer(1, 99, why="SCHED_FIFO priority"), default=80)
+    cpu: int | None = key(optional(integer(0, 1023)), default=None)
+    mlockall: bool = key(flag, default=False)
+    gc_freeze: bool = key(flag, default=True)
+    timer_slack_ns: int | None = key(optional(integer(1)), default=1)
+
+
+@dataclass(frozen=True)
+class Loop:
+    """The fixed-rate control loop."""
+
+    rate_hz: float = key(number(0, 10000, lo_open=True), default=1000.0)
+    spin_us: int = key(integer(0), default=200)
+    realtime: Realtime = key(section(Realtime), default={})
+
+
+def _check_loop(loop: Loop, path: str, ctx: Context) -> None:
+    period_us = 1e6 / loop.rate_hz
+    if loop.spin_us >= period_us:
+        ctx.add(join(path, "spin_us"),
+                f"expected less than the loop period ({period_us:g} us), got {loop.spin_us}")
+
+
+# =========================================================================== transport
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A parsed ``transport.url``: host/port for tcp and udp, device/baud for serial."""
+
+    scheme: str
+    host: str | None = None
+    port: int | None = None
+    device: str | None = None
+    baud: int | None = None
+
+
+_HOST = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]")
+_URL_FORMS = "tcp://host:port, udp://host:port, serial:///dev/ttyX?baud=N or sim://"
+
+
+def parse_transport_url(url: str) -> Endpoint:
+    """Parse a transport URL; raises ``Invalid`` (a UsageError, 'expected …, got …')."""
+    if not isinstance(url, str) or "://" not in url:
+        fail(_URL_FORMS, url)
+    scheme, rest = url.split("://", 1)
+    if scheme in ("tcp", "udp"):
+        host, sep, port = rest.rpartition(":")
+        if not sep or not _HOST.fullmatch(host):
+            fail(f"{scheme}://host:port", url)
+        if not port.isdigit() or not 0 <= int(port) <= 65535:
+            fail(f"{scheme}://host:port with a port in 0..65535", url)
+        return Endpoint(scheme, host=host.strip("[]"), port=int(port))
+    if scheme == "serial":
+        parts = urlsplit(url)
+        if parts.netloc or not parts.path.startswith("/") or parts.path == "/" or parts.fragment:
+            fail("serial:///dev/ttyX?baud=N (an absolute device path)", url)
+        query = parse_qs(parts.query, keep_blank_values=True)
+        if set(query) - {"baud"} or len(query.get("baud", [""])) != 1:
+            fail("serial:///dev/ttyX?baud=N (baud is the only option)", url)
+        baud_text = query.get("baud", [str(DEFAULT_SERIAL_BAUD)])[0]
+        if not baud_text.isdigit() or int(baud_text) not in SERIAL_BAUDS:
+            fail("a baud rate the PMAC supports (I54: 9600, 19200, 38400, 57600, 115200, …)",
+                 url)
+        return Endpoint(scheme, device=parts.path, baud=int(baud_text))
+    if scheme == "sim":
+        if rest:
+            fail("sim:// with nothing after it", url)
+        return Endpoint(scheme)
+    fail(_URL_FORMS, url)
+
+
+def _url(value: Any, path: str, ctx: Context) -> str:
+    parse_transport_url(value)
+    return value
+
+
+_url.expected = _URL_FORMS
+
+
+@dataclass(frozen=True)
+class Transport:
+    """How the host reaches the PMAC (or the emulator)."""
+
+    url: str = key(_url)
+    target: str = key(choice("emulator", "umac"))
+    timeout_ms: float = key(positive(), default=20.0)
+    retries: int = key(integer(0, 10), default=1)
+
+    @property
+    def endpoint(self) -> Endpoint:
+        """The parsed URL."""
+        return parse_transport_url(self.url)
+
+
+def _check_transport(transport: Transport, path: str, ctx: Context) -> None:
+    if transport.target != "umac":
+        return
+    endpoint = transport.endpoint
+    if endpoint.scheme == "sim":
+        ctx.add(join(path, "url"),
+                f"expected a tcp, udp or serial URL for target umac, got {show(transport.url)}")
+    elif endpoint.port == 0:
+        ctx.add(join(path, "url"),
+                f"expected a real port for target umac (0 means 'the emulator's'), "
+                f"got {show(transport.url)}")
+
+
+# =========================================================================== safety
+
+_p_var = integer(0, 8191, why="a Turbo PMAC P-variable")
+
+
+@dataclass(frozen=True)
+class Safety:
+    """Supervisor limits and the heartbeat/watchdog link."""
+
+    following_error_limit: tuple[float, ...] = key(per_joint(positive(), expand=True))
+    max_initial_error: tuple[float, ...] = key(per_joint(positive(), expand=True))
+    max_comm_failures: int = key(integer(1), default=5)
+    heartbeat_var: int = key(_p_var, default=1000)
+    heartbeat_echo_var: int = key(_p_var, default=1001)
+    heartbeat_echo_max_lag: int = key(integer(1), default=100)
+    watchdog_timeout_ms: float = key(positive(), default=50.0)
+    watchdog_plc: int = key(integer(1, 31, why="a background PLC number"), default=1)
+    download_watchdog: bool = key(flag, default=True)
+
+
+def _check_safety(safety: Safety, path: str, ctx: Context) -> None:
+    if safety.heartbeat_echo_var == safety.heartbeat_var:
+        ctx.add(join(path, "heartbeat_echo_var"),
+                f"expected a P-variable other than heartbeat_var, got {safety.heartbeat_var}")
+
+
+# =========================================================================== logging
+
+
+def _dir(value: Any, path: str, ctx: Context) -> Path:
+    return Path(text(value, path, ctx))
+
+
+_dir.expected = "a directory path"
+
+
+@dataclass(frozen=True)
+class Logging:
+    """The MCAP run log."""
+
+    enabled: bool = key(flag, default=True)
+    dir: Path = key(_dir, default="runs")
+    queue_size: int = key(integer(16), default=8192)
+    flush_interval_s: float = key(
+        number(0, 1, lo_open=True, why="a crash may lose at most one second"), default=0.5)
+    chunk_size: int = key(integer(1024), default=1048576)
+
+
+# =========================================================================== plant
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """Left/right connecting-rod spring-dampers."""
+
+    k_lin: float = key(non_negative())
+    c_lin: float = key(non_negative())
+    k_rot: float = key(non_negative())
+    c_rot: float = key(non_negative())
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Viscous + smooth Coulomb friction per joint kind."""
+
+    slider_viscous: float = key(non_negative())
+    slider_coulomb: float = key(non_negative())
+    slider_vs: float = key(positive())
+    wheel_viscous: float = key(non_negative())
+    wheel_coulomb: float = key(non_negative())
+    wheel_vs: float = key(positive())
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """External disturbances; slider_amp[i] acts at slider_freq[i]."""
+
+    slider_amp: tuple[float, ...] = key(list_of(non_negative()))
+    slider_freq: tuple[float, ...] = key(list_of(non_negative()))
+    slider2_phase: float = key(_finite)
+    wheel_amp: float = key(non_negative())
+    wheel_freq: float = key(non_negative())
+    noise_std: float = key(non_negative(), default=0.0)
+    noise_bandwidth_hz: float = key(positive(), default=5.0)
+
+
+def _check_disturbance(dist: Disturbance, path: str, ctx: Context) -> None:
+    if len(dist.slider_freq) != len(dist.slider_amp):
+        ctx.add(join(path, "slider_freq"),
+                f"expected {len(dist.slider_amp)} frequencies (one per slider_amp), "
+                f"got {len(dist.slider_freq)}")
+
+
+@dataclass(frozen=True)
+class Bath:
+    """The electro-coating bath forces."""
+
+    surface_z: float = key(_finite)
+    width: float = key(positive())
+    buoyancy: float = key(non_negative())
+    density: float = key(non_negative())
+    drag_area: float = key(non_negative())
+    slam: float = key(non_negative())
+    slam_tau: float = key(positive())
+    rot_drag_quad: float = key(non_negative())
+    rot_drag_lin: float = key(non_negative())
+
+
+_rel = number(-1, lo_open=True, why="a relative error; the true value must stay positive")
+
+
+@dataclass(frozen=True)
+class ModelError:
+    """Relative errors of the true plant against the nominal machine."""
+
+    load: float = key(_rel)
+    link1: float = key(_rel)
+    link2: float = key(_rel)
+    inertia: float = key(_rel)
+
+
+@dataclass(frozen=True)
+class Drives:
+    """Amplifier model."""
+
+    screw_efficiency: float = key(number(0, 1, lo_open=True))
+    dac_bits: int = key(integer(2, 32, why="a signed DAC needs a sign bit"))
+
+
+@dataclass(frozen=True)
+class Encoders:
+    """Encoder model."""
+
+    bits: int = key(integer(1, 32))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The emulated reference plant (PLANT.md); emulator and simulate only."""
+
+    seed: int = key(integer(0))
+    uncertainty_scale: float = key(non_negative())
+    coupling: Coupling = key(section(Coupling))
+    friction: Friction = key(section(Friction))
+    disturbance: Disturbance = key(section(Disturbance, post=_check_disturbance))
+    bath: Bath = key(section(Bath))
+    model_error: ModelError = key(section(ModelError))
+    drives: Drives = key(section(Drives))
+    encoders: Encoders = key(section(Encoders))
+    servo_hz: float = key(number(100, 20000))
+    command_latency_us: float = key(non_negative(), default=0.0)
+    command_jitter_us: float = key(non_negative(), default=0.0)
+
+
+# =========================================================================== the document
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated configuration; attribute paths are the YAML key paths."""
+
+    machine: Machine = key(section(Machine))
+    controller: Controller = key(section(Controller))
+    trajectory: Trajectory = key(section(Trajectory, post=_check_trajectory))
+    loop: Loop = key(section(Loop, post=_check_loop))
+    transport: Transport = key(section(Transport, post=_check_transport))
+    safety: Safety = key(section(Safety, post=_check_safety))
+    logging: Logging = key(section(Logging))
+    plant: Plant | None = key(optional(section(Plant)), default=None)
+    source: Path = dataclasses.field(default=Path(), compare=False)
+    text: str = dataclasses.field(default="", repr=False, compare=False)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of active joints."""
+        return len(self.machine.joints)
+
+
+def _check_document(cfg: Config, path: str, ctx: Context) -> None:
+    if cfg.plant is None and cfg.transport.target == "emulator":
+        ctx.add("plant", f"missing required key for target emulator, expected {_PLANT_EXPECTED}")
+    kinds = tuple(j.kind for j in cfg.machine.joints)
+    if cfg.trajectory.kind == "electrocoating" and kinds != CYCLE_SIDE * 2:
+        ctx.add("trajectory.kind", "expected csv unless machine.joints are "
+                f"{'/'.join(CYCLE_SIDE * 2)} (the electro-coating cycle's), got electrocoating")
+    limits = cfg.safety.max_initial_error
+    for i, (e0, limit) in enumerate(zip(cfg.trajectory.initial_error, limits, strict=True)):
+        if abs(e0) > limit:
+            ctx.add(f"trajectory.initial_error[{i}]",
+                    f"expected |e0| <= safety.max_initial_error ({limit:g}), got {e0:g}")
+
+
+_PLANT_EXPECTED = section(Plant).expected
+_document = section(Config, post=_check_document)
+
+
+# =========================================================================== YAML
+
+
+class _Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` (plain YAML only: no object construction) that also rejects duplicate
+    keys, which SafeLoader silently resolves to the last one, and reads ``1e-4`` as a float as
+    YAML 1.2 does (YAML 1.1 needs ``1.0e-4``, and a gain silently becoming a string is a trap).
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        first: dict[tuple[str, str], int] = {}
+        for key_node, _ in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.endswith(":merge"):
+                continue
+            ident = (key_node.tag, key_node.value)
+            if ident in first:
+                raise yaml.constructor.ConstructorError(
+                    None, None,
+                    f"duplicate key {key_node.value!r} (first at line {first[ident] + 1})",
+                    key_node.start_mark)
+            first[ident] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+_TAG = re.compile(r"tag '([^']*)'")
+#: Used when machine.joints is unusable, so per-joint lists can still be checked.
+_FALLBACK_JOINTS = 6
+
+
+def _yaml_problem(exc: yaml.MarkedYAMLError) -> str:
+    problem = " ".join(str(exc.problem or exc.context or "").split())
+    tag = _TAG.search(problem) if isinstance(exc, yaml.constructor.ConstructorError) else None
+    if tag:
+        shown = tag.group(1).replace("tag:yaml.org,2002:", "!!")
+        return f"expected plain YAML, got tag {shown} (tags that construct objects are refused)"
+    if isinstance(exc, yaml.constructor.ConstructorError):
+        return problem
+    mark = exc.problem_mark or exc.context_mark
+    context = " ".join(str(exc.context).split()) if exc.context and exc.problem else ""
+    where = f" (column {mark.column + 1})" if mark else ""
+    return f"invalid YAML: {context + ', ' if context else ''}{problem}{where}"
+
+
+def _parse(text: str, source: str) -> Any:
+    try:
+        return yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}: " if mark else ""
+        raise ConfigError([f"{source}: {where}{_yaml_problem(exc)}"]) from None
+    except yaml.reader.ReaderError as exc:
+        raise ConfigError([f"{source}: position {exc.position}: expected printable text, got "
+                           f"character #x{exc.character:04x}"]) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError([f"{source}: invalid YAML: {' '.join(str(exc).split())}"]) from None
+    except RecursionError:
+        raise ConfigError([f"{source}: expected a YAML document, got one nested too deeply"]) \
+            from None
+
+
+def _peek_n_joints(data: Any) -> int:
+    machine = data.get("machine") if isinstance(data, dict) else None
+    joints = machine.get("joints") if isinstance(machine, dict) else None
+    return len(joints) if isinstance(joints, list) and joints else _FALLBACK_JOINTS
+
+
+# =========================================================================== public API
+
+
+def config_from_text(text: str, source: str, base_dir: Path | None = None) -> Config:
+    """Validate YAML ``text``; ``source`` names it in problems (and becomes ``cfg.source``).
+
+    Relative paths inside (trajectory.csv_path) resolve against ``base_dir``, by default the
+    directory of ``source``. Raises ``ConfigError`` listing every problem.
+    """
+    data = _parse(text, source)
+    if data is None:
+        raise ConfigError([f"{source}: expected a mapping of sections "
+                           f"({', '.join(f.name for f in yaml_fields(Config))}), "
+                           "got an empty document"])
+    base = Path(source).parent if base_dir is None else base_dir
+    ctx = Context(source, _peek_n_joints(data), base)
+    cfg = ctx.check(_document, data, "")
+    if cfg is BAD:
+        raise ConfigError(ctx.problems)
+    return dataclasses.replace(cfg, source=Path(source), text=text)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate the config file ``path``; raises ``ConfigError`` listing every problem."""
+    source = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise ConfigError([f"{source}: expected a config file, got no such file"]) from None
+    except IsADirectoryError:
+        raise ConfigError([f"{source}: expected a config file, got a directory"]) from None
+    except PermissionError:
+        raise ConfigError([f"{source}: expected a readable file, got permission denied"]) \
+            from None
+    except OSError as exc:
+        raise ConfigError([f"{source}: expected a readable file, got {exc.strerror}"]) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError([f"{source}: expected UTF-8 text, got an undecodable byte at "
+                           f"offset {exc.start}"]) from None
+    return config_from_text(text, source)
+
+
+def default_config_path() -> Path:
+    """The emulator config installed with the package (the ``dry-run`` default)."""
+    return Path(str(importlib.resources.files("umac_ctrl") / "data" / "emulator.yaml"))
+
+
+def controller_kwargs(cfg: Config, name: str | None = None) -> dict[str, Any]:
+    """The ``make_controller`` keyword arguments of controller ``name`` (default: the configured).
+
+    Per-joint lists become numpy arrays, nulls are dropped (the law's default applies), and
+    for iftstsmc the RBF input scaling defaults come from machine.joints: q_center = middle of
+    the limits, q_span = half their range, v_span = max_velocity.
+    """
+    name = cfg.controller.name if name is None else name
+    if name not in CONTROLLERS:
+        raise UsageError(f"unknown controller {name!r}, expected one of {', '.join(CONTROLLERS)}")
+    gains = getattr(cfg.controller, name)
+    kwargs: dict[str, Any] = {}
+    for f in yaml_fields(type(gains)):
+        value = getattr(gains, f.name)
+        if value is not None:
+            kwargs[f.name] = np.array(value, dtype=float) if isinstance(value, tuple) else value
+    if name == "iftstsmc":
+        lo = np.array([j.limits[0] for j in cfg.machine.joints])
+        hi = np.array([j.limits[1] for j in cfg.machine.joints])
+        kwargs.setdefault("q_center", (lo + hi) / 2)
+        kwargs.setdefault("q_span", (hi - lo) / 2)
+        kwargs.setdefault("v_span", np.array([j.max_velocity for j in cfg.machine.joints]))
+    return kwargs
+
+
+_PATH_PART = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[[0-9]+\])*)")
+_OVERRIDE_HEADER = "# override: "
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as plain YAML data (numpy scalars and arrays, tuples and paths converted)."""
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _assign(data: dict, dotted: str, value: Any, source: str) -> None:
+    parts = dotted.split(".")
+    if not all(_PATH_PART.fullmatch(p) for p in parts):
+        raise ConfigError([f"{source}: expected a key path like plant.uncertainty_scale or "
+                           f"machine.joints[2].motor, got {show(dotted)}"])
+    steps: list[str | int] = []
+    for part in parts:
+        name, indices = _PATH_PART.fullmatch(part).groups()
+        steps.append(name)
+        steps.extend(int(i) for i in re.findall(r"[0-9]+", indices))
+    node: Any = data
+    where = ""
+    for step, nxt in itertools.pairwise(steps):
+        node = _descend(node, step, isinstance(nxt, int), where, source)
+        where = f"{where}[{step}]" if isinstance(step, int) else join(where, step)
+    _descend(node, steps[-1], False, where, source)  # checks the container
+    node[steps[-1]] = value
+
+
+def _descend(node: Any, step: str | int, want_list: bool, where: str, source: str) -> Any:
+    """The child ``step`` of ``node``, creating a missing mapping key on the way."""
+    label = where or "the document"
+    if isinstance(step, int):
+        if not isinstance(node, list) or step >= len(node):
+            size = f"a list of {len(node)}" if isinstance(node, list) else show(node)
+            raise ConfigError([f"{source}: {where}: expected a list with an item [{step}], "
+                               f"got {size}"])
+        return node[step]
+    if not isinstance(node, dict):
+        raise ConfigError([f"{source}: {label}: expected a mapping, got {show(node)}"])
+    if step not in node or node[step] is None:
+        node[step] = [] if want_list else {}
+    return node[step]
+
+
+def override(cfg: Config, dotted: str, value: Any) -> Config:
+    """A copy of ``cfg`` with the key at ``dotted`` set to ``value``, validated like the file.
+
+    ``cfg.text`` of the result is the effective YAML (so log metadata records what ran), headed
+    by one ``# override:`` comment per override applied.
+    """
+    source = str(cfg.source)
+    data = yaml.load(cfg.text, Loader=_Loader)  # valid YAML: it was loaded once
+    _assign(data, dotted, _plain(value), source)
+    header = [ln for ln in cfg.text.splitlines(keepends=True) if ln.startswith(_OVERRIDE_HEADER)]
+    try:
+        body = yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+    except yaml.representer.RepresenterError:
+        raise ConfigError([f"{source}: {dotted}: expected a YAML value, got "
+                           f"{type(value).__name__}"]) from None
+    line = f"{_OVERRIDE_HEADER}{dotted} = {' '.join(repr(value).split())}\n"
+    return config_from_text("".join(header) + line + body, source)
