@@ -28,6 +28,7 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 import yaml
 
+from umac_ctrl.control import CONTROLLERS as _LAWS
 from umac_ctrl.errors import ConfigError, UsageError
 from umac_ctrl.validation import (
     BAD,
@@ -55,7 +56,7 @@ from umac_ctrl.validation import (
     yaml_fields,
 )
 
-CONTROLLERS = ("iftstsmc", "ftstsmc", "ftstsmc1", "ftsmc", "pd")
+CONTROLLERS = tuple(_LAWS)
 #: Turbo PMAC baud rates selectable through I54 (0..15); 38400 is the common setting.
 SERIAL_BAUDS = (600, 900, 1200, 1800, 2400, 3600, 4800, 7200, 9600, 14400, 19200, 28800,
                 38400, 57600, 76800, 115200)
@@ -222,7 +223,7 @@ class IftstsmcGains:
     k4: float | tuple[float, ...] | None = _gain(_k)
     alpha: float | tuple[float, ...] | None = _gain(_alpha)
     beta: float | tuple[float, ...] | None = _gain(
-        number(1, why="CONTROL.md: beta >= 1, a_eq's |e|^(beta-1) has no floor"))
+        number(1, lo_open=True, why="CONTROL.md: beta > 1 for fixed-time sliding"))
     eps: float | tuple[float, ...] | None = _gain(_eps)
     w_law: str | None = _setting(_w_law)
     use_bias: bool | None = _setting(flag)

@@ -36,10 +36,10 @@ EMULATOR_CASES = {
         {"controller.ftstsmc.beta": 1.0},
         "controller.ftstsmc.beta: expected a number > 1 (CONTROL.md: beta > 1 for fixed-time "
         "sliding), got 1.0"),
-    "iftstsmc beta >= 1": (
-        {"controller.iftstsmc.beta": 0.9},
-        "controller.iftstsmc.beta: expected a number >= 1 (CONTROL.md: beta >= 1, a_eq's "
-        "|e|^(beta-1) has no floor), got 0.9"),
+    "iftstsmc beta > 1": (
+        {"controller.iftstsmc.beta": 1.0},
+        "controller.iftstsmc.beta: expected a number > 1 (CONTROL.md: beta > 1 for fixed-time "
+        "sliding), got 1.0"),
     "ftsmc gamma in (0, 1)": (
         {"controller.ftsmc.gamma": 0.0},
         "controller.ftsmc.gamma: expected a number in (0, 1) (CONTROL.md: 0 < gamma < 1), got 0.0"),
@@ -135,7 +135,7 @@ EMULATOR_CASES = {
         "(did you mean 'slider'?)"),
     "enum controller": (
         {"controller.name": "iftstmc"},
-        "controller.name: expected one of iftstsmc, ftstsmc, ftstsmc1, ftsmc, pd, got 'iftstmc' "
+        "controller.name: expected one of ftsmc, ftstsmc1, ftstsmc, iftstsmc, pd, got 'iftstmc' "
         "(did you mean 'iftstsmc'?)"),
     "enum w_law": (
         {"controller.ftstsmc.w_law": 2},

@@ -1,0 +1,58 @@
+"""FTSTSMC: fixed-time super-twisting SMC, paper eqs. (7), (11), (12), signs as in CONTROL.md."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+from umac_ctrl.control import gains as g
+from umac_ctrl.control.model import DynamicsModel
+from umac_ctrl.control.sig import sign
+from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
+
+W_LAWS = ("paper", "uniform")
+
+
+class Ftstsmc(TwistingController):
+    """s = ė + sig^α(e) + sig^β(e); τ = bias − M̂·v with
+    v = −q̈_d + a_eq + ρ·sign(s) + k1·sig^½(s) + k3·sig^{3/2}(s) − w.
+    """
+
+    name = "ftstsmc"
+    PARAMS: ClassVar[dict[str, g.Param]] = {
+        "k1": g.vector(1.80, "positive"),
+        "k2": g.vector(1.90, "positive"),
+        "k3": g.vector(18.70, "positive"),
+        "k4": g.vector(6.40, "positive"),
+        "rho": g.vector(2.00, "nonnegative"),
+        "alpha": g.vector(0.66, "unit"),
+        "beta": g.vector(2.00, "above_one"),
+        "eps": g.vector(1e-4, "positive"),
+        "w_law": g.choice("paper", W_LAWS),
+    }
+
+    def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
+        super().__init__(n, model, dt, gains)
+        p = self._g
+        self._uniform = p["w_law"] == "uniform"
+        # One tuple of gains per joint, so the hot loop unpacks instead of indexing.
+        self._rows = list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["rho"], p["alpha"],
+                              p["beta"], p["eps"], strict=True))
+
+    def _law(self, q, dq, e, de, ddq):
+        dt, uniform = self.dt, self._uniform
+        v, s_k, a_k, w_next = [], [], [], []
+        for ei, dei, ddi, wi, (k1, k2, k3, k4, rho, al, be, ep) in zip(
+                e, de, ddq, self._w, self._rows, strict=True):
+            s, a_eq = fixed_time_surface(ei, dei, al, be, ep)
+            half, three_half, wdot = super_twisting(s, k2, k4, uniform)
+            v.append(-ddi + a_eq + rho * sign(s) + k1 * half + k3 * three_half - wi)
+            s_k.append(s)
+            a_k.append(a_eq)
+            w_next.append(wi + dt * wdot)
+        t = self.terms
+        t.s[:] = s_k
+        t.a_eq[:] = a_k
+        t.w[:] = self._w
+        self._w = w_next
+        return v

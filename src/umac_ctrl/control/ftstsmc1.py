@@ -1,0 +1,51 @@
+"""FTSTSMC-1: linear surface, fixed-time super-twisting reaching law (the paper's ref. [33])."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+from umac_ctrl.control import gains as g
+from umac_ctrl.control.model import DynamicsModel
+from umac_ctrl.control.supertwist import TwistingController, super_twisting
+
+
+class Ftstsmc1(TwistingController):
+    """s = ė + c·e; v = −q̈_d + c·ė + k1·sig^½(s) + k3·sig^{3/2}(s) − w;
+    ẇ = −k2·sign(s) − k4·sig²(s).
+
+    The ``a_eq`` term holds c·ė.
+    """
+
+    name = "ftstsmc1"
+    PARAMS: ClassVar[dict[str, g.Param]] = {
+        "c": g.vector(5.0, "positive"),
+        "k1": g.vector(1.80, "positive"),
+        "k2": g.vector(1.90, "positive"),
+        "k3": g.vector(18.70, "positive"),
+        "k4": g.vector(6.40, "positive"),
+    }
+
+    def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
+        super().__init__(n, model, dt, gains)
+        p = self._g
+        self._rows = list(zip(p["c"], p["k1"], p["k2"], p["k3"], p["k4"], strict=True))
+
+    def _law(self, q, dq, e, de, ddq):
+        dt = self.dt
+        v, s_k, a_k, w_next = [], [], [], []
+        for ei, dei, ddi, wi, (c, k1, k2, k3, k4) in zip(e, de, ddq, self._w, self._rows,
+                                                          strict=True):
+            s = dei + c * ei
+            a_eq = c * dei
+            half, three_half, wdot = super_twisting(s, k2, k4, True)
+            v.append(-ddi + a_eq + k1 * half + k3 * three_half - wi)
+            s_k.append(s)
+            a_k.append(a_eq)
+            w_next.append(wi + dt * wdot)
+        t = self.terms
+        t.s[:] = s_k
+        t.a_eq[:] = a_k
+        t.w[:] = self._w
+        self._w = w_next
+        return v

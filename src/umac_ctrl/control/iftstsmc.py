@@ -1,0 +1,116 @@
+"""IFTSTSMC: FTSTSMC with an RBF estimate f̂ of the drift, paper eqs. (17), (18), section 3.2."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from umac_ctrl.control import gains as g
+from umac_ctrl.control.ftstsmc import W_LAWS
+from umac_ctrl.control.model import DynamicsModel
+from umac_ctrl.control.rbf import RbfNetworks, default_centres
+from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
+
+
+class Iftstsmc(TwistingController):
+    """v = f̂ − q̈_d + a_eq + k1·sig^½(s) + k3·sig^{3/2}(s) − w; τ = −M̂·v (or bias − M̂·v).
+
+    Ŵ̇_i = γ·s_i·h_i − σ·γ·Ŵ_i (adapt "gradient") or Γ·sig²(s_i)·h_i with Γ = 3(k2 + k1²)
+    (adapt "paper"), then projection onto ‖Ŵ_i‖ ≤ W_max.
+    """
+
+    name = "iftstsmc"
+    PARAMS: ClassVar[dict[str, g.Param]] = {
+        "k1": g.vector(3.00, "positive"),
+        "k2": g.vector(2.30, "positive"),
+        "k3": g.vector(56.69, "positive"),
+        "k4": g.vector(229.54, "positive"),
+        "alpha": g.vector(0.52, "unit"),
+        "beta": g.vector(1.01, "above_one"),
+        "eps": g.vector(1e-4, "positive"),
+        "w_law": g.choice("paper", W_LAWS),
+        "use_bias": g.flag(False),
+        "adapt": g.choice("gradient", ("gradient", "paper")),
+        "gamma": g.vector(500.0, "positive"),
+        "leakage": g.vector(0.0, "nonnegative"),
+        "w_max": g.vector(1e4, "positive"),
+        "centres": g.matrix(),
+        "width": g.vector(1.0, "positive"),
+        "q_center": g.vector(0.0),
+        "q_span": g.vector(1.0, "positive"),
+        "v_span": g.vector(1.0, "positive"),
+        "w0": g.matrix(),
+    }
+
+    def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
+        super().__init__(n, model, dt, gains)
+        p = self._g
+        centres = (default_centres() if p["centres"] is None
+                   else g.as_matrix(self.name, "centres", p["centres"], (None, 2)))
+        m = centres.shape[0]
+        w0 = (np.zeros((self.n, m)) if p["w0"] is None
+              else g.as_matrix(self.name, "w0", p["w0"], (self.n, m)))
+        self._w_max = np.array(p["w_max"])
+        over = np.flatnonzero(np.linalg.norm(w0, axis=1) > self._w_max)
+        if over.size:
+            raise ValueError(f"{self.name}: parameter 'w0' row {int(over[0])} has norm above "
+                             f"w_max {self._w_max[over[0]]}")
+        self.gains["centres"] = centres.tolist()
+        self.gains["w0"] = w0.tolist()
+        self._use_bias = p["use_bias"]
+        self._uniform = p["w_law"] == "uniform"
+        self._paper_adapt = p["adapt"] == "paper"
+        self._rbf = RbfNetworks(centres, np.array(p["width"]), np.array(p["q_center"]),
+                                np.array(p["q_span"]), np.array(p["v_span"]), w0)
+        leak = self.dt * (np.array(p["leakage"]) * np.array(p["gamma"]))[:, None]
+        self._leak = leak if leak.any() and not self._paper_adapt else None
+        # dt·(adaptation gain) per joint: γ, or Γ = 3(k2 + k1²) for the paper's law.
+        rate = ([self.dt * (3.0 * (k2 + k1 * k1)) for k1, k2 in zip(p["k1"], p["k2"], strict=True)]
+                if self._paper_adapt else [self.dt * x for x in p["gamma"]])
+        self._rows = list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["alpha"], p["beta"],
+                              p["eps"], rate, strict=True))
+        self._wnorm = self._rbf.norms()
+
+    def _law(self, q, dq, e, de, ddq):
+        dt, uniform, paper = self.dt, self._uniform, self._paper_adapt
+        fhat = self._rbf.activate(q, dq)
+        v, s_k, a_k, w_next, coef = [], [], [], [], []
+        for ei, dei, ddi, wi, fi, (k1, k2, k3, k4, al, be, ep, rate) in zip(
+                e, de, ddq, self._w, fhat, self._rows, strict=True):
+            s, a_eq = fixed_time_surface(ei, dei, al, be, ep)
+            half, three_half, wdot = super_twisting(s, k2, k4, uniform)
+            v.append(fi - ddi + a_eq + k1 * half + k3 * three_half - wi)
+            s_k.append(s)
+            a_k.append(a_eq)
+            w_next.append(wi + dt * wdot)
+            coef.append(rate * (s * abs(s)) if paper else rate * s)
+        t = self.terms
+        t.s[:] = s_k
+        t.a_eq[:] = a_k
+        t.w[:] = self._w
+        t.fhat[:] = fhat
+        t.wnorm[:] = self._wnorm
+        self._w = w_next
+        self._wnorm = self._rbf.adapt(coef, self._leak, self._w_max)
+        return v
+
+    def reset(self) -> None:
+        """w = 0, Ŵ = Ŵ₀ and zero terms."""
+        super().reset()
+        self._rbf.reset()
+        self._wnorm = self._rbf.norms()
+
+    def state(self) -> dict[str, np.ndarray]:
+        """{"w": (n,), "weights": (n, m)}."""
+        return {"w": np.array(self._w), "weights": self._rbf.weights.copy()}
+
+    def load_state(self, snap: Mapping[str, np.ndarray]) -> None:
+        """Restore {"w": (n,), "weights": (n, m)}."""
+        self._expect_keys(snap, ("w", "weights"))
+        weights = self._state_array(snap, "weights", self._rbf.weights.shape)
+        w = self._state_array(snap, "w", (self.n,))
+        self._w = w.tolist()
+        self._rbf.weights[:] = weights
+        self._wnorm = self._rbf.norms()

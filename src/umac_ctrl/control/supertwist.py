@@ -1,0 +1,64 @@
+"""Scalar building blocks shared by the super-twisting laws (CONTROL.md), one joint at a time."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from math import copysign, sqrt
+from typing import Any
+
+import numpy as np
+
+from umac_ctrl.control.base import Controller
+from umac_ctrl.control.model import DynamicsModel
+from umac_ctrl.control.sig import sign
+
+
+def fixed_time_surface(e: float, de: float, alpha: float, beta: float,
+                       eps: float) -> tuple[float, float]:
+    """(s, a_eq) of paper eq. (7)/(8).
+
+    s = ė + sig^α(e) + sig^β(e);  a_eq = α·|e|_ε^(α−1)·ė + β·|e|^(β−1)·ė with |e|_ε = max(|e|, ε)
+    (β > 1, so the second power needs no clamp).
+    """
+    ae = abs(e)
+    # Summed in the order written, like an independent evaluation of the formula would.
+    # copysign at e = 0 is harmless: both powers are 0 there for α, β > 0.
+    s = de + copysign(ae**alpha, e) + copysign(ae**beta, e)
+    a_eq = alpha * max(ae, eps) ** (alpha - 1.0) * de + beta * ae ** (beta - 1.0) * de
+    return s, a_eq
+
+
+def super_twisting(s: float, k2: float, k4: float, uniform: bool) -> tuple[float, float, float]:
+    """(sig^½(s), sig^{3/2}(s), ẇ) with the negative-feedback ẇ of CONTROL.md.
+
+    ẇ = −k2·sig^½(s) − k4·sig^{3/2}(s) (paper), or −k2·sign(s) − k4·sig²(s) (uniform).
+    """
+    a = abs(s)
+    r = sqrt(a)
+    half = copysign(r, s)
+    three_half = copysign(a * r, s)
+    wdot = (-k2 * sign(s) - k4 * (s * a) if uniform
+            else -k2 * half - k4 * three_half)
+    return half, three_half, wdot
+
+
+class TwistingController(Controller):
+    """A law with the super-twisting integral state w (one value per joint)."""
+
+    def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
+        super().__init__(n, model, dt, gains)
+        self._w = [0.0] * self.n
+
+    def reset(self) -> None:
+        """w = 0 and zero terms."""
+        super().reset()
+        self._w = [0.0] * self.n
+
+    def state(self) -> dict[str, np.ndarray]:
+        """{"w": (n,)}."""
+        return {"w": np.array(self._w)}
+
+    def load_state(self, snap: Mapping[str, np.ndarray]) -> None:
+        """Restore {"w": (n,)}."""
+        self._expect_keys(snap, ("w",))
+        self._w = self._state_array(snap, "w", (self.n,)).tolist()
