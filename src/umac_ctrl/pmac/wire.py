@@ -73,6 +73,21 @@ class Ctrl(IntEnum):
 # bytes 1..0 line number, most significant first.
 WRITEBUFFER_OK = 0x00
 WRITEBUFFER_ERROR = 0x80
+# Unpacks the 4 reply bytes as (line, err, status): bytes 1..0 hold the line number with
+# byte 1 the most significant [unconfirmed byte order], byte 2 the ERR number, byte 3 the status.
+# The line number is the 1-based index of the failing line within that packet [unconfirmed].
+WRITEBUFFER_STATUS = struct.Struct("<HBB")
+# Lines in a WRITEBUFFER packet are each terminated by one NUL [unconfirmed: "NUL-separated"];
+# a reader should split on NUL and ignore empty pieces, which accepts both readings.
+WRITEBUFFER_LINE_END = b"\x00"
+
+# Turbo memory map facts used by the client [unconfirmed, Turbo Software Reference / vendor
+# forum]: PLC n's control word is Y:$003100+n; bit 22 set means the PLC is disabled.
+PLC_CONTROL_BASE = 0x003100
+PLC_DISABLED_BIT = 22
+# Coordinate system n's status block starts at X:$002040 + $100*(n-1); bit 0 of the first
+# word of the `&n??` reply is "program running" [unconfirmed].
+CS_STATUS_RUNNING_BIT = 0
 
 # Servo clock (PMAC.md): I10 = 8388608 / servo-kHz.
 DEFAULT_SERVO_HZ = 2258.6

@@ -1,0 +1,253 @@
+"""The transport base: framing, deadlines, retries, resynchronisation and counters, once.
+
+Back-ends implement a few private hooks (python-can's ``BusABC._recv_internal`` shape):
+``_send_raw``, ``_recv_raw``, ``_discard_input``, ``_resync`` and ``_close``. Ethernet back-ends
+(TCP, UDP, in-process) share :class:`EthernetTransport`, which turns command lines into
+GETRESPONSE packets and fetches long replies with READREADY/GETBUFFER; serial speaks the raw
+command language (see ``serial_link``).
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+from umac_ctrl.pmac import codec
+from umac_ctrl.pmac.codec import DEFAULT_FRAMING, FixedReply, Framing, Reply, ReplyAssembler
+from umac_ctrl.pmac.errors import PmacCommError, PmacError, PmacProtocolError, PmacTimeout
+from umac_ctrl.pmac.wire import MAX_REPLY_PACKET, MAX_REQUEST_DATA, MAX_WRITEBUFFER_DATA
+
+Collector = ReplyAssembler | FixedReply
+_READREADY_POLL_S = 0.0005
+
+
+@dataclass(slots=True)
+class Counters:
+    """Per-transport statistics: requests sent (every packet or line on the wire), timeouts,
+    retries of idempotent reads, errors (any PmacCommError), stale bytes discarded."""
+
+    requests: int = 0
+    timeouts: int = 0
+    retries: int = 0
+    errors: int = 0
+    discarded_bytes: int = 0
+
+
+class Transport(ABC):
+    """A link to one controller. Not thread-safe: one request is outstanding at a time.
+
+    ``query`` sends one command line and returns its complete reply. Only requests marked
+    idempotent are ever re-sent, and only by back-ends that set ``retry_reads`` (UDP: a lost
+    datagram is the expected failure there; a TCP or serial timeout means the controller is not
+    answering, and re-sending would only double the wait).
+    """
+
+    datagram: bool = False  # one receive = one whole reply packet
+    # A stream reply packet that reaches this many bytes without a terminator has ended and the
+    # rest waits in the controller; 0 = no packets (serial). A shorter unterminated packet on a
+    # stream is waited for until the timeout [unconfirmed].
+    packet_size: int = 0
+    retry_reads: bool = False
+    can_write_buffer: bool = False  # WRITEBUFFER download available (Ethernet only)
+
+    def __init__(self, *, timeout_s: float, retries: int = 0,
+                 framing: Framing = DEFAULT_FRAMING) -> None:
+        if not timeout_s > 0:
+            raise ValueError(f"timeout must be > 0 s, got {timeout_s}")
+        if retries < 0:
+            raise ValueError(f"retries must be >= 0, got {retries}")
+        self.timeout_s = float(timeout_s)
+        self.retries = int(retries)
+        self.counters = Counters()
+        self._assembler = ReplyAssembler(framing)
+        self._closed = False
+
+    # -- framing --------------------------------------------------------------------------
+    @property
+    def framing(self) -> Framing:
+        """The reply format the controller is assumed to use (I3/I6)."""
+        return self._assembler.framing
+
+    @framing.setter
+    def framing(self, value: Framing) -> None:
+        self._assembler = ReplyAssembler(value)
+
+    # -- public requests ------------------------------------------------------------------
+    def query(self, line: str, *, expect_lines: int | None = None,
+              idempotent: bool = False) -> Reply:
+        """Send one command line (no CR) and return its reply; raises PmacCommError subclasses."""
+        data = line.encode("ascii")
+        if len(data) > MAX_REQUEST_DATA:
+            raise ValueError(f"command line is {len(data)} bytes, at most {MAX_REQUEST_DATA}")
+        return self._run(lambda: self._line_request(data, line, expect_lines), idempotent)
+
+    def control(self, char: int, *, expect_lines: int | None = None,
+                idempotent: bool = False) -> Reply:
+        """Send one control character (no CR) and return its reply."""
+        name = f"^{chr(char + 64)}"
+        return self._run(lambda: self._control_request(char, name, expect_lines), idempotent)
+
+    def write_buffer(self, data: bytes) -> codec.WriteBufferStatus:
+        """One WRITEBUFFER packet (Ethernet only); never retried."""
+        if not self.can_write_buffer:
+            raise PmacCommError(f"{type(self).__name__} has no WRITEBUFFER")
+        if len(data) > MAX_WRITEBUFFER_DATA:
+            raise ValueError(f"WRITEBUFFER packet of {len(data)} bytes")
+        return self._run(lambda: self._write_buffer_request(data), idempotent=False)
+
+    def flush(self) -> None:
+        """Resynchronise: drop stale input and have the controller drop pending output."""
+        self._run(self._flush_request, idempotent=False)
+
+    def close(self) -> None:
+        """Release the link; idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._close()
+
+    def __enter__(self) -> Transport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- the one place where failures are counted, retried and recovered from --------------
+    def _run(self, attempt, idempotent: bool):
+        if self._closed:
+            raise PmacCommError("transport is closed")
+        tries = 1 + (self.retries if idempotent and self.retry_reads else 0)
+        for n in range(tries):
+            try:
+                return attempt()
+            except PmacCommError as exc:
+                self.counters.errors += 1
+                if isinstance(exc, PmacTimeout):
+                    self.counters.timeouts += 1
+                # Every failure but a clean ERR reply may leave a late reply or a broken link
+                # behind; recover before anything else is sent, so that a late reply can never
+                # be taken for the next one.
+                if not isinstance(exc, PmacError):
+                    self._recover()
+                if n + 1 >= tries or not isinstance(exc, PmacTimeout):
+                    raise
+                self.counters.retries += 1
+        raise AssertionError("unreachable")
+
+    def _recover(self) -> None:
+        try:
+            self._resync()
+        except PmacCommError:
+            self.counters.errors += 1  # the next request reports the link state
+
+    def _deadline(self) -> float:
+        return time.monotonic() + self.timeout_s
+
+    def _exchange(self, packet: bytes, collector: Collector, deadline: float) -> None:
+        """Send one packet or line and read until ``collector`` completes or its packet ends."""
+        self._discard_stale()
+        self.counters.requests += 1
+        self._send_raw(packet, deadline)
+        if collector.complete:
+            return
+        got = 0
+        while True:
+            chunk = self._recv_raw(deadline)
+            got += len(chunk)
+            if collector.feed(chunk):
+                if collector.leftover:
+                    # One request is outstanding at a time: anything after the reply is stale.
+                    self.counters.discarded_bytes += len(collector.leftover)
+                return
+            if self.datagram or (self.packet_size and got >= self.packet_size):
+                return  # the packet ended unterminated
+
+    def _discard_stale(self) -> None:
+        n = self._discard_input()
+        self.counters.discarded_bytes += n
+
+    # -- per protocol family ----------------------------------------------------------------
+    @abstractmethod
+    def _line_request(self, data: bytes, line: str, expect_lines: int | None) -> Reply:
+        """Send a command line, return its parsed reply."""
+
+    @abstractmethod
+    def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
+        """Send a control character, return its parsed reply."""
+
+    @abstractmethod
+    def _flush_request(self) -> None:
+        """The family's flush."""
+
+    def _write_buffer_request(self, data: bytes) -> codec.WriteBufferStatus:
+        raise PmacCommError("WRITEBUFFER is not available")
+
+    # -- per back-end -----------------------------------------------------------------------
+    @abstractmethod
+    def _send_raw(self, data: bytes, deadline: float) -> None:
+        """Write ``data`` to the link (raise PmacTimeout / PmacCommError)."""
+
+    @abstractmethod
+    def _recv_raw(self, deadline: float) -> bytes:
+        """Return the next received bytes (a whole datagram, or what a stream holds), waiting
+        until ``deadline``; PmacTimeout when it passes, PmacCommError when the link is lost."""
+
+    @abstractmethod
+    def _discard_input(self) -> int:
+        """Drop whatever has been received and not read; return how many bytes."""
+
+    @abstractmethod
+    def _resync(self) -> None:
+        """After a failure: make sure no late reply can be read as a later one's."""
+
+    @abstractmethod
+    def _close(self) -> None:
+        """Release the back-end's resources."""
+
+
+class EthernetTransport(Transport):
+    """The Ethernet request protocol over any packet back-end (TCP, UDP, in-process)."""
+
+    can_write_buffer = True
+    packet_size = MAX_REPLY_PACKET
+
+    def _line_request(self, data: bytes, line: str, expect_lines: int | None) -> Reply:
+        return self._text_request(codec.encode_getresponse(data), line, expect_lines)
+
+    def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
+        return self._text_request(codec.encode_ctrl_response(char), name, expect_lines)
+
+    def _text_request(self, packet: bytes, command: str, expect_lines: int | None) -> Reply:
+        asm = self._assembler
+        asm.reset(expect_lines)
+        deadline = self._deadline()
+        self._exchange(packet, asm, deadline)
+        while not asm.complete:
+            # The packet ended unterminated: the rest waits in the controller.
+            self._fetch_more(asm, deadline)
+        return asm.finish(command)
+
+    def _fetch_more(self, asm: ReplyAssembler, deadline: float) -> None:
+        ready = FixedReply(2)
+        self._exchange(codec.encode_readready(), ready, deadline)
+        if not ready.complete:
+            raise PmacProtocolError(f"short READREADY reply {ready.value()!r}")
+        if ready.value()[0]:
+            self._exchange(codec.encode_getbuffer(), asm, deadline)
+        elif time.monotonic() >= deadline:
+            raise PmacTimeout("long reply never completed")
+        else:
+            time.sleep(_READREADY_POLL_S)  # still being produced; do not spin on the link
+
+    def _write_buffer_request(self, data: bytes) -> codec.WriteBufferStatus:
+        status = FixedReply(4)
+        self._exchange(codec.encode_writebuffer(data), status, self._deadline())
+        return codec.decode_writebuffer_status(status.value())
+
+    def _flush_request(self) -> None:
+        reply = FixedReply(1)
+        self._exchange(codec.encode_flush(), reply, self._deadline())
+        if not reply.complete:
+            raise PmacProtocolError("empty FLUSH reply")
+        # Real controllers answer '@' (wire.FLUSH_ACK); PMAC.md promises only one byte, so any
+        # byte is accepted.

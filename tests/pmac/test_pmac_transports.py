@@ -1,0 +1,188 @@
+"""Every transport against a small real peer: loopback TCP, UDP, a pseudo-terminal, in-process."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from pmac_peer import TcpPeer
+
+from umac_ctrl.pmac import (
+    CycleExchange,
+    Pmac,
+    PmacCommError,
+    PmacError,
+    PmacTimeout,
+    TransportUrlError,
+    commands,
+    open_transport,
+)
+
+MOTORS = [1, 2, 3, 4, 5, 6]
+
+
+@pytest.fixture(params=["tcp", "udp", "serial", "sim"])
+def pmac(request, eth):
+    """A Pmac over each transport, talking to the same MiniPmac."""
+    kind = request.param
+    if kind == "sim":
+        url, server = "sim://", None
+    else:
+        fixture = {"tcp": "tcp_peer", "udp": "udp_peer", "serial": "pty_peer"}[kind]
+        server = request.getfixturevalue(fixture)
+        url = (f"serial://{server.path}?baud=115200" if kind == "serial"
+               else f"{kind}://127.0.0.1:{server.port}")
+    p = Pmac(open_transport(url, timeout_s=1.0, retries=1, sim_peer=eth))
+    yield p
+    p.close()
+
+
+def test_identify_and_variables(pmac, mini):
+    ident = pmac.identify()
+    assert (ident.version, ident.cid, ident.type) == ("1.947", 602413, "TURBO2, PEER")
+    pmac.set_var("P", 100, 12.5)
+    assert mini.p[100] == 12.5
+    assert pmac.get_var("P", 100) == 12.5
+    assert pmac.command(commands.positions([1, 2])) == "1000.5\n2000.5"
+
+
+def test_exchange_is_one_round_trip(pmac, mini):
+    xch = CycleExchange(MOTORS, 1000, 1001)
+    mini.p[1001] = 41
+    before = pmac.transport.counters.requests
+    r = pmac.exchange(xch, np.array([1.0, -2.0, 3.5, 0.0, 100.0, -100.0]), 42)
+    assert pmac.transport.counters.requests == before + 1
+    assert r.pos_counts.tolist() == [1000.5 * 1 + 0, 2000.5, 3000.5, 4000.5, 5000.5, 6000.5]
+    assert r.vel_counts.tolist() == [-0.25 * m for m in MOTORS]
+    assert r.echo == 41 and mini.p[1000] == 42
+    assert mini.outputs == {1: 1.0, 2: -2.0, 3: 3.5, 4: 0.0, 5: 100.0, 6: -100.0}
+    assert r is xch.reading  # filled in place
+
+
+def test_err_reply(pmac):
+    with pytest.raises(PmacError) as info:
+        pmac.unsafe("BAD", reason="test an ERR reply")
+    assert info.value.code == 3
+
+
+def test_control_character(pmac, mini):
+    pmac.kill_all()
+
+
+def test_download_and_verify(pmac, mini):
+    text = "OPEN PLC 3 CLEAR\nP1 = P1 + 1 ; count scans\n\nCLOSE\n"
+    summary = pmac.download(text, source="count.pmc")
+    assert summary.buffers == ("PLC 3",) and summary.verified
+    assert pmac.list_program("PLC", 3) == ["P1=P1+1"]
+
+
+def test_download_error_names_the_file_line(pmac, tmp_path):
+    f = tmp_path / "broken.pmc"
+    f.write_text("OPEN PLC 3 CLEAR\n; comment\nP1 = 1\n\nBAD LINE\nCLOSE\n")
+    with pytest.raises(PmacError) as info:
+        pmac.download_file(f)
+    assert f"{f}:5" in str(info.value) and info.value.code == 3
+
+
+def test_urls():
+    for url in ("ftp://x", "tcp://", "tcp://h:0", "tcp://h:99999", "serial://", "sim://",
+                "serial:///dev/x?baud=fast", "serial:///dev/x?parity=E", "udp://h:1/path"):
+        with pytest.raises(TransportUrlError):
+            open_transport(url, timeout_s=0.1)
+
+
+def test_tcp_refused_connection_is_a_comm_error():
+    server = TcpPeer(None)
+    port = server.port
+    server.sock.close()
+    with pytest.raises(PmacCommError, match="cannot connect"):
+        open_transport(f"tcp://127.0.0.1:{port}", timeout_s=0.2)
+
+
+def test_tcp_long_reply_via_readready_getbuffer(tcp_peer, mini, eth):
+    mini.buffers[("PROG", 7)] = [f"X{i}:{i}" for i in range(400)]  # > 1400 bytes
+    with Pmac(open_transport(f"tcp://127.0.0.1:{tcp_peer.port}", timeout_s=1.0)) as p:
+        assert p.list_program("PROG", 7) == mini.buffers[("PROG", 7)]
+    kinds = [pkt[1] for pkt in eth.packets]
+    assert 0xC2 in kinds and 0xC5 in kinds
+
+
+def test_tcp_split_reads(eth, mini):
+    server = TcpPeer(eth, chunk=3).start()
+    try:
+        with Pmac(open_transport(f"tcp://127.0.0.1:{server.port}", timeout_s=1.0)) as p:
+            xch = CycleExchange(MOTORS, 1000, 1001)
+            r = p.exchange(xch, np.zeros(6), 7)
+            assert r.pos_counts[5] == 6000.5
+    finally:
+        server.close()
+
+
+def test_tcp_timeout_then_reconnect_and_flush(tcp_peer, eth):
+    t = open_transport(f"tcp://127.0.0.1:{tcp_peer.port}", timeout_s=0.1)
+    with Pmac(t) as p:
+        tcp_peer.silent = 1
+        with pytest.raises(PmacTimeout):
+            p.get_var("P", 1)
+        assert t.counters.timeouts == 1 and t.counters.retries == 0  # TCP never retries
+        assert p.get_var("P", 1) == 0.0
+        assert tcp_peer.connections == 2
+        assert 0xB3 in [pkt[1] for pkt in eth.packets]  # FLUSH after the reconnect
+
+
+def test_udp_retries_reads_once_but_never_writes(udp_peer, mini):
+    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.1, retries=1)
+    with Pmac(t) as p:
+        udp_peer.silent = 1
+        assert p.get_var("P", 5) == 0.0
+        assert t.counters.retries == 1
+        udp_peer.silent = 1
+        n = len(mini.lines_seen)
+        with pytest.raises(PmacTimeout):
+            p.set_var("P", 5, 1.0)
+        time.sleep(0.05)
+        assert [x for x in mini.lines_seen[n:] if x == "P5=1"] == ["P5=1"]
+
+
+def test_udp_late_reply_is_never_taken_for_the_current_one(udp_peer, mini):
+    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.05, retries=0)
+    with Pmac(t) as p:
+        mini.p[1] = 111.0
+        mini.p[2] = 222.0
+        udp_peer.late, udp_peer.late_s = 1, 0.1
+        with pytest.raises(PmacTimeout):
+            p.get_var("P", 1)
+        # The late "111" arrives while the next request waits; it must not be its answer.
+        deadline = time.monotonic() + 0.3
+        while time.monotonic() < deadline:
+            assert p.get_var("P", 2) == 222.0
+        assert len(set(udp_peer.sources)) >= 2  # a fresh port after the timeout
+
+
+def test_serial_bytes_on_the_wire(pty_peer):
+    with Pmac(open_transport(f"serial://{pty_peer.path}", timeout_s=1.0)) as p:
+        p.get_var("P", 7)
+        p.kill_all()
+        time.sleep(0.05)
+    assert pty_peer.received.startswith(b"P7\r\x0b")
+
+
+def test_serial_timeout_resyncs_with_cancel(pty_peer):
+    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.1)
+    with Pmac(t) as p:
+        pty_peer.silent = 1
+        with pytest.raises(PmacTimeout):
+            p.get_var("P", 7)
+        assert p.get_var("P", 7) == 0.0
+    assert b"\x18" in pty_peer.received
+
+
+def test_closed_transport_refuses():
+    from pmac_peer import EthernetPeer, MiniPmac
+
+    t = open_transport("sim://", timeout_s=0.1, sim_peer=EthernetPeer(MiniPmac()))
+    t.close()
+    t.close()
+    with pytest.raises(PmacCommError):
+        t.query("P1")
