@@ -1,0 +1,66 @@
+"""External disturbance forces of the emulated plant (PLANT.md "Uncertainties").
+
+Deterministic sines on every joint plus optional band-limited noise. The noise is a sum of
+sinusoids with seeded random frequencies (below the bandwidth) and phases, so it is a smooth
+function of time: every integrator stage sees a consistent value and runs repeat bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+NOISE_COMPONENTS = 16  # sinusoids per joint; enough for a Gaussian-looking, band-limited signal
+
+
+class Disturbance:
+    """Generalised disturbance forces d(t) on the six joints, already scaled by κ.
+
+    ``runs=None`` gives floats; ``runs=R`` gives arrays of R runs with random sine phases
+    (Monte Carlo). All random draws come from ``rng``.
+    """
+
+    def __init__(
+        self, cfg: Any, kappa: float, rng: np.random.Generator, runs: int | None = None
+    ) -> None:
+        amp = [float(a) * kappa for a in cfg.slider_amp]
+        freq = [float(f) for f in cfg.slider_freq]
+        if len(amp) != len(freq):
+            raise ValueError("plant.disturbance.slider_amp and slider_freq differ in length")
+        self._slider = list(zip(amp, freq, strict=True))
+        self._wheel = (float(cfg.wheel_amp) * kappa, float(cfg.wheel_freq))
+        phase: Any = [0.0, float(cfg.slider2_phase), 0.0]  # slider 1, slider 2, wheel
+        if runs is not None:
+            phase = [p + rng.uniform(0.0, 2.0 * math.pi, runs) for p in phase]
+        self._phase = phase
+        self._sin = math.sin if runs is None else np.sin
+        self._noise = None
+        if cfg.noise_std > 0.0:
+            shape = (6, NOISE_COMPONENTS) if runs is None else (6, NOISE_COMPONENTS, runs)
+            omega = 2.0 * math.pi * float(cfg.noise_bandwidth_hz) * rng.uniform(0.0, 1.0, shape)
+            phi = rng.uniform(0.0, 2.0 * math.pi, shape)
+            # Each unit sinusoid has variance ½, so this amplitude gives the configured std.
+            scale = float(cfg.noise_std) * kappa * math.sqrt(2.0 / NOISE_COMPONENTS)
+            self._noise = (omega, phi, scale)
+
+    def values(self, t: float) -> list:
+        """d(t) for the six joints: [left q1, q2, φ, right q1, q2, φ]."""
+        sin = self._sin
+        p1, p2, pw = self._phase
+        s1 = s2 = 0.0
+        for a, w in self._slider:
+            s1 = s1 + a * sin(w * t + p1)
+            s2 = s2 + a * sin(w * t + p2)
+        aw, ww = self._wheel
+        wh = aw * sin(ww * t + pw)
+        out = [s1, s2, wh, s1, s2, wh]
+        if self._noise is not None:
+            omega, phi, scale = self._noise
+            noise = scale * np.sin(omega * t + phi).sum(axis=1)
+            out = [
+                o + n
+                for o, n in zip(out, noise.tolist() if noise.ndim == 1 else noise, strict=True)
+            ]
+        return out

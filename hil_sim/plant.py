@@ -1,0 +1,260 @@
+"""The emulated mechanism: the true plant of PLANT.md, both sides, as ẋ = f(t, x, τ).
+
+State x = [q(6), q̇(6)] in joint units (m, rad), τ the joint forces/torques (N, N·m). On top of
+the rigid-body dynamics of ``umac_ctrl.mechanism`` (with the model error applied) come the
+left/right coupling spring-dampers, friction, the external disturbance and the bath; κ
+(``plant.uncertainty_scale``) multiplies friction, disturbance and bath.
+
+The force model is written once (``make_rhs``) over plain arithmetic and instantiated for
+floats here and for arrays of runs in ``hil_sim.batch``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hil_sim.disturbance import Disturbance
+from umac_ctrl.mechanism import (
+    N_JOINTS,
+    NominalModel,
+    SideParams,
+    lower_intersection,
+    side_terms,
+    solve_sym3,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Coefficients:
+    """Everything the force model needs, κ already applied; fields are floats or run arrays."""
+
+    left: SideParams
+    right: SideParams
+    k_lin: float
+    c_lin: float
+    k_rot: float
+    c_rot: float
+    fv_slider: float
+    fc_slider: float
+    vs_slider: float
+    fv_wheel: float
+    fc_wheel: float
+    vs_wheel: float
+    surface_z: float
+    width: float
+    buoyancy: float
+    drag: float  # ½·ρ·A, times κ
+    slam: float
+    slam_tau: float
+    rot_quad: float
+    rot_lin: float
+
+
+def true_side_params(machine: Any, plant: Any, load_factor: Any = 1.0) -> SideParams:
+    """One side's true inertial parameters: the nominal ones with ``plant.model_error`` applied."""
+    me = plant.model_error
+    return SideParams.from_config(
+        machine.geometry,
+        machine.masses,
+        load=(1.0 + me.load) * load_factor,
+        link1=1.0 + me.link1,
+        link2=1.0 + me.link2,
+        inertia=1.0 + me.inertia,
+    )
+
+
+def coefficients(
+    machine: Any, plant: Any, *, load_factor: Any = 1.0, friction_factor: Any = 1.0
+) -> Coefficients:
+    """The force-model coefficients of ``plant`` (factors are for Monte Carlo variation)."""
+    side = true_side_params(machine, plant, load_factor)
+    k = float(plant.uncertainty_scale)
+    fr, co, bath = plant.friction, plant.coupling, plant.bath
+    kf = k * friction_factor
+    return Coefficients(
+        left=side,
+        right=side,
+        k_lin=float(co.k_lin),
+        c_lin=float(co.c_lin),
+        k_rot=float(co.k_rot),
+        c_rot=float(co.c_rot),
+        fv_slider=float(fr.slider_viscous) * kf,
+        fc_slider=float(fr.slider_coulomb) * kf,
+        vs_slider=float(fr.slider_vs),
+        fv_wheel=float(fr.wheel_viscous) * kf,
+        fc_wheel=float(fr.wheel_coulomb) * kf,
+        vs_wheel=float(fr.wheel_vs),
+        surface_z=float(bath.surface_z),
+        width=float(bath.width),
+        buoyancy=float(bath.buoyancy) * k,
+        drag=0.5 * float(bath.density) * float(bath.drag_area) * k,
+        slam=float(bath.slam) * k,
+        slam_tau=float(bath.slam_tau),
+        rot_quad=float(bath.rot_drag_quad) * k,
+        rot_lin=float(bath.rot_drag_lin) * k,
+    )
+
+
+def make_rhs(
+    side: Callable, sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callable
+) -> Callable:
+    """The plant's ẋ as ``rhs(c, t, x, tau, t_in, dist) -> list`` of 12 floats or arrays.
+
+    ``t_in`` holds each side's bath entry time (inf before entry), ``dist`` the six disturbance
+    forces; ``decay(u)`` is e^(−u) for u ≥ 0 and 0 before, ``sigmoid`` the logistic function.
+    """
+
+    def accel(c, p, s, q, dq, tau, dist, fx, fz, torque, t, t_in, k):
+        (m11, m12, m13, m22, m23, m33, b1, b2, b3, _, z, vx, vz, a11, a12, a21, a22) = s
+        r = p.ratio
+        # The bath acts at P: buoyancy and entry slam push up, quadratic drag opposes Ṗ.
+        sig = sigmoid((c.surface_z - z) / c.width)
+        drag = sig * c.drag * sqrt(vx * vx + vz * vz)
+        fx = fx - drag * vx
+        fz = fz + sig * c.buoyancy + c.slam * decay((t - t_in) / c.slam_tau) - drag * vz
+        thd = dq[k + 2] / r
+        torque = torque - sig * (c.rot_quad * abs(thd) * thd + c.rot_lin * thd)
+        v1, v2, vp = dq[k], dq[k + 1], dq[k + 2]
+        f1 = (
+            tau[k]
+            + dist[k]
+            - b1
+            + a11 * fx
+            + a21 * fz
+            - c.fv_slider * v1
+            - c.fc_slider * tanh(v1 / c.vs_slider)
+        )
+        f2 = (
+            tau[k + 1]
+            + dist[k + 1]
+            - b2
+            + a12 * fx
+            + a22 * fz
+            - c.fv_slider * v2
+            - c.fc_slider * tanh(v2 / c.vs_slider)
+        )
+        f3 = (
+            tau[k + 2]
+            + dist[k + 2]
+            - b3
+            + torque / r
+            - c.fv_wheel * vp
+            - c.fc_wheel * tanh(vp / c.vs_wheel)
+        )
+        return solve_sym3(m11, m12, m13, m22, m23, m33, f1, f2, f3)
+
+    def rhs(c: Coefficients, t, x, tau, t_in, dist) -> list:
+        q, dq = x[:6], x[6:]
+        sl = side(c.left, q[0], q[1], q[2], dq[0], dq[1], dq[2])
+        sr = side(c.right, q[3], q[4], q[5], dq[3], dq[4], dq[5])
+        # The connecting rod: spring-dampers between the two P points and the two θ.
+        fx = -c.k_lin * (sl[9] - sr[9]) - c.c_lin * (sl[11] - sr[11])
+        fz = -c.k_lin * (sl[10] - sr[10]) - c.c_lin * (sl[12] - sr[12])
+        rl, rr = c.left.ratio, c.right.ratio
+        torque = -c.k_rot * (q[2] / rl - q[5] / rr) - c.c_rot * (dq[2] / rl - dq[5] / rr)
+        al = accel(c, c.left, sl, q, dq, tau, dist, fx, fz, torque, t, t_in[0], 0)
+        ar = accel(c, c.right, sr, q, dq, tau, dist, -fx, -fz, -torque, t, t_in[1], 3)
+        return [*dq, *al, *ar]
+
+    return rhs
+
+
+def _sigmoid(u: float) -> float:
+    # Clamped so that a diverging state gives 0/1 instead of an OverflowError.
+    return 1.0 / (1.0 + math.exp(-max(-60.0, min(60.0, u))))
+
+
+def _decay(u: float) -> float:
+    return math.exp(-u) if u >= 0.0 else 0.0
+
+
+_rhs = make_rhs(side_terms, math.sqrt, math.tanh, _sigmoid, _decay)
+
+
+def entry_time(c: Coefficients, t0: float, z0: float, t1: float, z1: float) -> float | None:
+    """When P crossed the bath surface going down within [t0, t1] (σ > 0.5), else None."""
+    if z0 >= c.surface_z > z1:
+        return t0 + (t1 - t0) * (z0 - c.surface_z) / (z0 - z1)
+    return None
+
+
+def friction_rate(c: Coefficients) -> float:
+    """An upper bound on the fastest decay rate (1/s) that friction gives the joints.
+
+    The smooth Coulomb term has slope F_c/v_s at rest; with the joint's smallest inertia
+    (M ⪰ diag(m_joint, m_joint, J_φ)) that bounds λ. An explicit step h needs h·λ inside the
+    method's stability region. Coefficients that are arrays give the stiffest run's rate.
+    """
+    p = c.left
+    return max(
+        float(np.max((c.fv_slider + c.fc_slider / c.vs_slider) / p.m_joint)),
+        float(np.max((c.fv_wheel + c.fc_wheel / c.vs_wheel) / p.wheel_inertia)),
+    )
+
+
+def point_z(p: SideParams, q1: float, q2: float) -> float:
+    """Height of P for slider positions q1, q2."""
+    return lower_intersection(q1, q2, p.link1, p.link2, p.spacing, math.sqrt)[1]
+
+
+class Plant:
+    """The true plant: ``derivative(t, x, tau)`` plus the bath-entry event it depends on.
+
+    ``machine`` is cfg.machine, ``plant`` cfg.plant; ``seed`` (default ``plant.seed``) seeds the
+    one random generator every random draw comes from.
+    """
+
+    n_joints = N_JOINTS
+
+    def __init__(self, machine: Any, plant: Any, seed: int | None = None) -> None:
+        self.machine = machine
+        self.config = plant
+        self.seed = int(plant.seed if seed is None else seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.kappa = float(plant.uncertainty_scale)
+        self.coeffs = coefficients(machine, plant)
+        self.disturbance = Disturbance(plant.disturbance, self.kappa, self.rng)
+        self.t_in = [math.inf, math.inf]
+
+    def reset(self) -> None:
+        """Forget the bath entry (a new run); the disturbance keeps its seeded draws."""
+        self.t_in = [math.inf, math.inf]
+
+    def nominal_model(self) -> NominalModel:
+        """The controller's model of this machine (no uncertainty of any kind)."""
+        return NominalModel(self.machine.geometry, self.machine.masses)
+
+    def derivative_list(self, t: float, x: Sequence[float], tau: Sequence[float]) -> list[float]:
+        """ẋ as a list of 12 floats (the fast path the integrators use)."""
+        return _rhs(self.coeffs, t, x, tau, self.t_in, self.disturbance.values(t))
+
+    def derivative(self, t: float, x: Sequence[float], tau: Sequence[float]) -> np.ndarray:
+        """ẋ = [q̇, q̈], shape (12,)."""
+        return np.array(self.derivative_list(t, list(x), list(tau)))
+
+    def observe(
+        self, t0: float, x0: Sequence[float], t1: float, x1: Sequence[float]
+    ) -> float | None:
+        """Record a bath entry (per side) that happened during the step t0 → t1.
+
+        Returns the earliest new entry time, so that the integrator can redo the step split
+        there (the slam switches on at t_in), or None.
+        """
+        new = None
+        for side, (k, p) in enumerate(((0, self.coeffs.left), (3, self.coeffs.right))):
+            if self.t_in[side] == math.inf:
+                z0 = point_z(p, x0[k], x0[k + 1])
+                t_in = entry_time(self.coeffs, t0, z0, t1, point_z(p, x1[k], x1[k + 1]))
+                if t_in is not None:
+                    self.t_in[side] = t_in
+                    new = t_in if new is None else min(new, t_in)
+        return new
+
+    def stiffness(self) -> float:
+        """The fastest friction decay rate, 1/s (see ``friction_rate``)."""
+        return friction_rate(self.coeffs)

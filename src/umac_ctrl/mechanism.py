@@ -1,0 +1,299 @@
+"""Geometry and rigid-body dynamics of the hybrid mechanism (PLANT.md).
+
+One side has joints q = [q1, q2, φ]: two sliders on vertical lead screws at x = 0 and
+x = spacing, q measured downward (m), and the turning wheel φ (rad) with body angle
+θ = φ / wheel_ratio. Links 1 and 2 meet at P, the lower intersection of their circles.
+The machine has two identical sides; joint order is [left q1, q2, φ, right q1, q2, φ].
+
+The dynamics kernel is written once with plain arithmetic and is instantiated twice: with
+``math`` functions for scalar floats (the nominal model and the emulated plant, where plain
+Python beats numpy on 3×3 problems) and with numpy ufuncs for the batched Monte Carlo plant,
+where every argument is an array of runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+N_SIDE = 3
+N_JOINTS = 6
+
+
+class KinematicsError(ValueError):
+    """The joint positions admit no pose: the two link circles do not intersect."""
+
+
+def inverse_kinematics(
+    x_p: float, z_p: float, theta: float, geometry: Any
+) -> tuple[float, float, float]:
+    """Joint positions (q1, q2, φ) of one side for point P = (x_p, z_p) and body angle θ."""
+    r1 = geometry.link1**2 - x_p**2
+    r2 = geometry.link2**2 - (x_p - geometry.slider_spacing) ** 2
+    if r1 < 0.0 or r2 < 0.0:
+        raise KinematicsError(f"P = ({x_p:.4g}, {z_p:.4g}) is out of reach of the links")
+    return -(z_p + math.sqrt(r1)), -(z_p + math.sqrt(r2)), geometry.wheel_ratio * theta
+
+
+def inverse_kinematics_rates(
+    x: tuple[float, float, float],
+    z: tuple[float, float, float],
+    theta: tuple[float, float, float],
+    geometry: Any,
+) -> tuple[tuple[float, float, float], ...]:
+    """Joint positions, velocities and accelerations of one side from those of P and θ.
+
+    ``x``, ``z``, ``theta`` are (value, first, second time derivative). Returns
+    ((q1, q̇1, q̈1), (q2, q̇2, q̈2), (φ, φ̇, φ̈)), differentiated exactly (chain rule).
+    """
+    out = []
+    for link, x0 in ((geometry.link1, 0.0), (geometry.link2, geometry.slider_spacing)):
+        u, du, ddu = x[0] - x0, x[1], x[2]
+        r2 = link * link - u * u
+        if r2 <= 0.0:
+            raise KinematicsError(f"P at x = {x[0]:.4g} is out of reach of the links")
+        # q = −(z + r) with r = √(l² − u²): r·ṙ = −u·u̇ and ṙ² + r·r̈ = −u̇² − u·ü.
+        r = math.sqrt(r2)
+        dr = -u * du / r
+        ddr = -(du * du + u * ddu + dr * dr) / r
+        out.append((-(z[0] + r), -(z[1] + dr), -(z[2] + ddr)))
+    k = geometry.wheel_ratio
+    out.append((k * theta[0], k * theta[1], k * theta[2]))
+    return tuple(out)
+
+
+def forward_kinematics(
+    q1: float, q2: float, phi: float, geometry: Any
+) -> tuple[float, float, float]:
+    """Point P = (x_p, z_p) and body angle θ of one side from its joint positions."""
+    x, z = lower_intersection(
+        q1, q2, geometry.link1, geometry.link2, geometry.slider_spacing, math.sqrt
+    )
+    return x, z, phi / geometry.wheel_ratio
+
+
+def lower_intersection(q1, q2, l1, l2, spacing, sqrt):
+    """P: the lower intersection of circles l1 about (0, −q1) and l2 about (spacing, −q2)."""
+    dz = q1 - q2  # A2 − A1 = (spacing, dz)
+    d2 = spacing * spacing + dz * dz
+    a = (l1 * l1 - l2 * l2 + d2) / (2.0 * d2)  # foot of P on A1A2, as a fraction of |A1A2|
+    h2 = l1 * l1 / d2 - a * a  # (distance of P from A1A2 / |A1A2|)²
+    try:
+        h = sqrt(h2)
+    except ValueError:
+        raise KinematicsError(f"sliders at q = ({q1:.4g}, {q2:.4g}) admit no pose") from None
+    # (dz, −spacing) is the normal of A1A2 pointing down, so this is the lower intersection.
+    return a * spacing + h * dz, -q1 + a * dz - h * spacing
+
+
+@dataclass(frozen=True, slots=True)
+class SideParams:
+    """Inertial parameters of one side; fields may be floats or (for batches) arrays of runs."""
+
+    link1: float
+    link2: float
+    spacing: float
+    ratio: float
+    m_joint: float  # slider + reflected screw/rotor mass on q1 and q2 (inertia only)
+    m_slider: float  # the slider's own weight-bearing mass
+    m_link1: float
+    m_link2: float
+    m_point: float  # carrier + load, both move with P
+    m_load: float
+    load_com: float
+    load_inertia: float
+    wheel_inertia: float
+    gravity: float
+
+    @classmethod
+    def from_config(
+        cls,
+        geometry: Any,
+        masses: Any,
+        *,
+        load: Any = 1.0,
+        link1: Any = 1.0,
+        link2: Any = 1.0,
+        inertia: Any = 1.0,
+    ) -> SideParams:
+        """Parameters from ``machine.geometry`` / ``machine.masses``, with optional mass factors."""
+        m_load = masses.load * load
+        return cls(
+            link1=geometry.link1,
+            link2=geometry.link2,
+            spacing=geometry.slider_spacing,
+            ratio=geometry.wheel_ratio,
+            m_joint=masses.slider + masses.reflected,
+            m_slider=masses.slider,
+            m_link1=masses.link1 * link1,
+            m_link2=masses.link2 * link2,
+            m_point=masses.carrier + m_load,
+            m_load=m_load,
+            load_com=masses.load_com,
+            load_inertia=masses.load_inertia * inertia,
+            wheel_inertia=masses.wheel_inertia * inertia,
+            gravity=masses.gravity,
+        )
+
+
+SideTerms = tuple  # (m11, m12, m13, m22, m23, m33, b1, b2, b3, x, z, vx, vz, a11, a12, a21, a22)
+
+
+def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[..., SideTerms]:
+    """The dynamics of one side as a function of (params, q1, q2, φ, q̇1, q̇2, φ̇).
+
+    Returns the upper triangle of M, bias = C q̇ + G, P, Ṗ and J_P (rows x, z; columns q1, q2):
+    ``(m11, m12, m13, m22, m23, m33, b1, b2, b3, x, z, vx, vz, a11, a12, a21, a22)``.
+    """
+
+    def side(p: SideParams, q1, q2, phi, dq1, dq2, dphi) -> SideTerms:
+        l1, l2, sp, r = p.link1, p.link2, p.spacing, p.ratio
+        x, z = lower_intersection(q1, q2, l1, l2, sp, sqrt)
+        # d_i = P − A_i with A1 = (0, −q1), A2 = (sp, −q2); the constraints d_i·d_i = l_i².
+        d1x, d1z, d2x, d2z = x, z + q1, x - sp, z + q2
+        det = d1x * d2z - d1z * d2x
+        # J_P = −A⁻¹ diag(d1z, d2z), A = [d1; d2].
+        a11 = -d1z * d2z / det
+        a12 = -a11
+        a21 = d2x * d1z / det
+        a22 = -d1x * d2z / det
+        vx = a11 * dq1 + a12 * dq2
+        vz = a21 * dq1 + a22 * dq2
+        # Differentiating d_i·ḋ_i = 0 once more: A P̈ = −diag(dz) q̈ − |ḋ_i|², so J̇_P q̇ = −A⁻¹ n.
+        e1z, e2z = vz + dq1, vz + dq2
+        n1 = vx * vx + e1z * e1z
+        n2 = vx * vx + e2z * e2z
+        bx = (d1z * n2 - d2z * n1) / det
+        bz = (d2x * n1 - d1x * n2) / det
+        # Link angular velocities ψ̇_i = (d_i × ḋ_i)/l_i²: rows of J_ω and the J̇_ω q̇ terms.
+        il1, il2 = 1.0 / (l1 * l1), 1.0 / (l2 * l2)
+        w11 = (d1x * (a21 + 1.0) - d1z * a11) * il1
+        w12 = (d1x * a22 - d1z * a12) * il1
+        w21 = (d2x * a21 - d2z * a11) * il2
+        w22 = (d2x * (a22 + 1.0) - d2z * a12) * il2
+        g1 = (d1x * bz - d1z * bx) * il1
+        g2 = (d2x * bz - d2z * bx) * il2
+        m1, m2, mp, ml, lc = p.m_link1, p.m_link2, p.m_point, p.m_load, p.load_com
+        i1 = m1 * l1 * l1 / 12.0  # uniform rods about their centres
+        i2 = m2 * l2 * l2 / 12.0
+        q1_, q2_ = 0.25 * m1, 0.25 * m2  # link COM = (A_i + P)/2
+        th = phi / r
+        c, s = cos(th), sin(th)
+        thd = dphi / r
+        mlr = ml * lc / r
+        # The link COM Jacobians are ½·J_P minus ½ on their own slider's z entry.
+        m11 = (
+            p.m_joint
+            + mp * (a11 * a11 + a21 * a21)
+            + q1_ * (a11 * a11 + (a21 - 1.0) ** 2)
+            + q2_ * (a11 * a11 + a21 * a21)
+            + i1 * w11 * w11
+            + i2 * w21 * w21
+        )
+        m12 = (
+            mp * (a11 * a12 + a21 * a22)
+            + q1_ * (a11 * a12 + (a21 - 1.0) * a22)
+            + q2_ * (a11 * a12 + a21 * (a22 - 1.0))
+            + i1 * w11 * w12
+            + i2 * w21 * w22
+        )
+        m22 = (
+            p.m_joint
+            + mp * (a12 * a12 + a22 * a22)
+            + q1_ * (a12 * a12 + a22 * a22)
+            + q2_ * (a12 * a12 + (a22 - 1.0) ** 2)
+            + i1 * w12 * w12
+            + i2 * w22 * w22
+        )
+        m13 = mlr * (a11 * c + a21 * s)
+        m23 = mlr * (a12 * c + a22 * s)
+        m33 = p.wheel_inertia + (ml * lc * lc + p.load_inertia) / (r * r)
+        # C q̇ = Σ m J_vᵀ(J̇_v q̇) + I J_ωᵀ(J̇_ω q̇); the load adds its centripetal lc·θ̇²(−sin, cos).
+        cent = ml * lc * thd * thd
+        cx, cz = -cent * s, cent * c
+        g = p.gravity
+        hx = mp * bx + cx + (q1_ + q2_) * bx
+        hz = mp * bz + cz + (q1_ + q2_) * bz
+        ms = p.m_slider
+        b1 = (
+            a11 * hx
+            + a21 * hz
+            - q1_ * bz
+            + i1 * w11 * g1
+            + i2 * w21 * g2
+            + g * (mp * a21 + 0.5 * m1 * (a21 - 1.0) + 0.5 * m2 * a21 - ms)
+        )
+        b2 = (
+            a12 * hx
+            + a22 * hz
+            - q2_ * bz
+            + i1 * w12 * g1
+            + i2 * w22 * g2
+            + g * (mp * a22 + 0.5 * m1 * a22 + 0.5 * m2 * (a22 - 1.0) - ms)
+        )
+        b3 = mlr * (c * bx + s * bz + g * s)
+        return (m11, m12, m13, m22, m23, m33, b1, b2, b3, x, z, vx, vz, a11, a12, a21, a22)
+
+    return side
+
+
+side_terms = make_side_kernel(math.sqrt, math.sin, math.cos)
+"""The scalar (float) instantiation of the one-side dynamics kernel."""
+
+
+def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
+    """Solve the symmetric 3×3 system M x = r by cofactors (floats or arrays of runs)."""
+    c11 = m22 * m33 - m23 * m23
+    c12 = m13 * m23 - m12 * m33
+    c13 = m12 * m23 - m13 * m22
+    c22 = m11 * m33 - m13 * m13
+    c23 = m12 * m13 - m11 * m23
+    c33 = m11 * m22 - m12 * m12
+    inv = 1.0 / (m11 * c11 + m12 * c12 + m13 * c13)
+    return (
+        (c11 * r1 + c12 * r2 + c13 * r3) * inv,
+        (c12 * r1 + c22 * r2 + c23 * r3) * inv,
+        (c13 * r1 + c23 * r2 + c33 * r3) * inv,
+    )
+
+
+class NominalModel:
+    """The controller's model M̂(q), bias(q, q̇) = Ĉq̇ + Ĝ of all six joints.
+
+    Two identical sides, no coupling, no friction, no bath, no model error.
+    """
+
+    n = N_JOINTS
+
+    def __init__(self, geometry: Any, masses: Any) -> None:
+        self.params = SideParams.from_config(geometry, masses)
+
+    def mass(self, q: np.ndarray) -> np.ndarray:
+        """M̂(q), shape (6, 6), block diagonal with one 3×3 block per side."""
+        qs = q.tolist() if isinstance(q, np.ndarray) else list(q)
+        p = self.params
+        a11, a12, a13, a22, a23, a33 = side_terms(p, qs[0], qs[1], qs[2], 0.0, 0.0, 0.0)[:6]
+        b11, b12, b13, b22, b23, b33 = side_terms(p, qs[3], qs[4], qs[5], 0.0, 0.0, 0.0)[:6]
+        return np.array(
+            (
+                (a11, a12, a13, 0.0, 0.0, 0.0),
+                (a12, a22, a23, 0.0, 0.0, 0.0),
+                (a13, a23, a33, 0.0, 0.0, 0.0),
+                (0.0, 0.0, 0.0, b11, b12, b13),
+                (0.0, 0.0, 0.0, b12, b22, b23),
+                (0.0, 0.0, 0.0, b13, b23, b33),
+            )
+        )
+
+    def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Ĉ(q, q̇)q̇ + Ĝ(q), shape (6,)."""
+        qs = q.tolist() if isinstance(q, np.ndarray) else list(q)
+        vs = dq.tolist() if isinstance(dq, np.ndarray) else list(dq)
+        p = self.params
+        a = side_terms(p, qs[0], qs[1], qs[2], vs[0], vs[1], vs[2])
+        b = side_terms(p, qs[3], qs[4], qs[5], vs[3], vs[4], vs[5])
+        return np.array((a[6], a[7], a[8], b[6], b[7], b[8]))
