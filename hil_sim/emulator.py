@@ -1,0 +1,247 @@
+"""The emulated Turbo PMAC2 / UMAC: a controller that host software talks to like the real one.
+
+``Emulator`` serialises every access to the controller core with one lock, so the servo
+clock, the network servers and in-process callers may share it. Two clocks:
+
+- stepped (``realtime=False``): nothing happens between calls; ``advance(seconds)`` or
+  ``advance_ticks(n)`` runs servo ticks back to back — deterministic for a given seed.
+- real time (``start()``/``stop()``): a servo thread follows the wall clock with absolute
+  deadlines. When it is late it runs up to ``MAX_CATCHUP`` ticks at once; ticks beyond that
+  are skipped and counted in ``missed_ticks``. A tick that raises is counted in
+  ``servo_errors`` (and logged in the snapshot's events) and the clock keeps running.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from hil_sim.controller import Core
+from hil_sim.ethernet import EthernetSession
+from hil_sim.framing import frame_reply, frame_unsolicited
+from hil_sim.interpreter import Port
+from umac_ctrl.pmac.wire import CR, LF, Ctrl
+
+MAX_CATCHUP = 8
+MAX_SERIAL_LINE = 1024
+_IMMEDIATE = frozenset(int(c) for c in Ctrl)
+
+
+class SerialSession:
+    """The RS-232 port: CR-terminated lines, control characters acted on at once."""
+
+    def __init__(self, core: Core) -> None:
+        self.core = core
+        self.port = Port()
+        self.line = bytearray()
+
+    def feed(self, data: bytes) -> bytes:
+        """Bytes from the host in, the controller's bytes out (framed per I3/I6)."""
+        out = bytearray()
+        iv = self.core.state.ivars
+        for b in data:
+            if b == CR:
+                text = self.line.decode("latin-1")
+                self.line.clear()
+                lines, error = self.core.interpreter.run_line(self.port, text)
+                out += frame_reply(lines, error, int(iv.get(3, 1)), int(iv.get(6, 1)))
+            elif b in _IMMEDIATE:
+                if b == Ctrl.CANCEL:
+                    self.line.clear()
+                    out.clear()
+                lines = self.core.interpreter.run_control(self.port, b)
+                out += frame_reply(lines, None, int(iv.get(3, 1)), int(iv.get(6, 1)))
+            elif b == LF or b < 0x20:
+                continue  # other control bytes are ignored
+            elif len(self.line) < MAX_SERIAL_LINE:
+                self.line.append(b)
+        return bytes(out)
+
+    def unsolicited(self) -> bytes:
+        """Lines programs sent (SEND/CMD output) since the last call, framed per I64."""
+        i64 = int(self.core.state.ivars.get(64, 0))
+        out = bytearray()
+        while self.core.unsolicited:
+            out += frame_unsolicited(self.core.unsolicited.popleft(), i64)
+        return bytes(out)
+
+
+class Emulator:
+    """The emulated controller: Ethernet and serial front ends, clocks, and inspection."""
+
+    def __init__(
+        self,
+        machine: Any,
+        plant: Any,
+        *,
+        realtime: bool,
+        seed: int | None = None,
+        q0: Sequence[float] | None = None,
+        dq0: Sequence[float] | None = None,
+    ) -> None:
+        self.core = Core(machine, plant, seed=seed, q0=q0, dq0=dq0)
+        self.realtime = realtime
+        self.lock = threading.RLock()
+        self.missed_ticks = 0
+        self.late_wakeups = 0
+        self.servo_errors = 0
+        self._default_session = EthernetSession(self.core)
+        self._serial = SerialSession(self.core)
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    # ------------------------------------------------------------------ host protocol
+    def ethernet_session(self) -> EthernetSession:
+        """A new Ethernet session (one per TCP connection / UDP peer)."""
+        return EthernetSession(self.core)
+
+    def serial_session(self) -> SerialSession:
+        """A new serial session (one per serial port)."""
+        return SerialSession(self.core)
+
+    def handle_request(self, packet: bytes) -> bytes:
+        """One Ethernet request packet in, the raw reply bytes out (the default session)."""
+        return self.handle_on(self._default_session, packet)
+
+    def handle_on(self, session: EthernetSession, packet: bytes) -> bytes:
+        with self.lock:
+            return session.handle(packet)
+
+    def serial_feed(self, data: bytes, session: SerialSession | None = None) -> bytes:
+        """Serial bytes in, reply bytes out (the built-in serial port unless ``session``)."""
+        s = self._serial if session is None else session
+        with self.lock:
+            return s.feed(data)
+
+    def command(self, line: str) -> bytes:
+        """Run one command line on the default session; the framed reply (for tools/tests)."""
+        with self.lock:
+            lines, error = self.core.interpreter.run_line(self._default_session.port, line)
+            iv = self.core.state.ivars
+            return frame_reply(lines, error, int(iv.get(3, 1)), int(iv.get(6, 1)))
+
+    # ------------------------------------------------------------------ clocks
+    @property
+    def servo_hz(self) -> float:
+        return self.core.servo_hz
+
+    @property
+    def ticks(self) -> int:
+        return self.core.state.ticks
+
+    @property
+    def time(self) -> float:
+        """Emulated time in seconds (servo ticks / servo clock)."""
+        return self.core.state.ticks / self.core.servo_hz
+
+    def advance(self, seconds: float) -> int:
+        """Stepped mode: run the servo ticks that fit in ``seconds``; returns how many."""
+        n = round(seconds * self.core.servo_hz)
+        self.advance_ticks(n)
+        return n
+
+    def advance_ticks(self, n: int) -> None:
+        """Stepped mode: run ``n`` servo ticks back to back."""
+        if self.realtime:
+            raise RuntimeError("advance() is for stepped mode; this emulator runs in real time")
+        if n < 0:
+            raise ValueError("cannot step backwards")
+        with self.lock:
+            tick = self.core.tick
+            for _ in range(n):
+                tick()
+
+    def start(self) -> None:
+        """Real-time mode: start the servo thread."""
+        if not self.realtime:
+            raise RuntimeError("start() is for real-time mode; use advance() when stepped")
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._servo_loop, name="pmac-servo", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the servo thread (idempotent)."""
+        if self._thread is None:
+            return
+        self._stop.set()
+        self._thread.join()
+        self._thread = None
+
+    def _servo_loop(self) -> None:
+        period = 1.0 / self.core.servo_hz
+        t0 = time.monotonic()
+        done = 0
+        lock, tick, stop = self.lock, self.core.tick, self._stop
+        while not stop.is_set():
+            due = int((time.monotonic() - t0) / period) - done
+            if due > 0:
+                run = min(due, MAX_CATCHUP)
+                if due > 1:
+                    self.late_wakeups += 1
+                for _ in range(run):
+                    with lock:
+                        try:
+                            tick()
+                        except Exception as exc:
+                            # A failing tick (a broken plant state) is recorded, not fatal:
+                            # hosts must still reach the controller to see it and kill it.
+                            self.servo_errors += 1
+                            self.core.events.append(f"servo tick failed: {exc!r}")
+                done += due  # absolute deadlines: skipped ticks are not made up later
+                self.missed_ticks += due - run
+            delay = t0 + (done + 1) * period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+
+    # ------------------------------------------------------------------ inspection
+    def motor(self, n: int) -> dict[str, Any]:
+        """Motor ``n``'s state: mode, killed, open_loop, output_pct, counts, velocity, …"""
+        with self.lock:
+            return self.core.describe_motor(n)
+
+    def get_var(self, letter: str, n: int) -> float:
+        """An I, P or M variable (Q of coordinate system 1)."""
+        with self.lock:
+            return self.core.interpreter.get_var(Port(), letter.upper(), n)
+
+    def set_var(self, letter: str, n: int, value: float) -> None:
+        with self.lock:
+            self.core.interpreter.set_var(Port(), letter.upper(), n, float(value))
+
+    def plc_running(self, n: int) -> bool:
+        with self.lock:
+            return self.core.plc_running(n)
+
+    def push(self, joint: int, force: float) -> None:
+        """Apply a constant external force (N or N·m) on joint index ``joint`` (0-based)."""
+        with self.lock:
+            self.core.wired.external[joint] = float(force)
+
+    def offset(self, joint: int, delta: float) -> None:
+        """Displace joint index ``joint`` by ``delta`` joint units at once."""
+        with self.lock:
+            self.core.wired.offset(joint, delta)
+
+    def snapshot(self, p_vars: Sequence[int] = ()) -> dict[str, Any]:
+        """A JSON-able picture of the controller for tests and the control socket."""
+        with self.lock:
+            core = self.core
+            motors = [core.describe_motor(n) for n in sorted(core.state.motors)]
+            return {
+                "time": self.time,
+                "ticks": core.state.ticks,
+                "missed_ticks": self.missed_ticks,
+                "late_wakeups": self.late_wakeups,
+                "servo_errors": self.servo_errors,
+                "motors": motors,
+                "all_killed": all(m["killed"] for m in motors if m["wired"]),
+                "plcs": sorted(core.plc_runners),
+                "programs_running": [n for n, cs in core.state.cs.items() if cs.running],
+                "p": {str(n): core.state.p[n] for n in p_vars},
+                "q": core.wired.sim.x[: len(core.wired.motors)],
+                "events": list(core.events),
+            }

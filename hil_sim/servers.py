@@ -1,0 +1,377 @@
+"""Network and serial front ends of the emulator, all served by one I/O thread.
+
+- TCP (port 1025 by default): a stream of Ethernet requests; several requests may share a
+  read, and one may be split across reads. Each connection is its own session.
+- UDP: one request per datagram, one reply datagram; each peer address is a session.
+- Serial: a pseudo-terminal in raw mode (``os.openpty``); its slave path is announced.
+- Control (JSON lines over TCP on loopback): fault knobs, state inspection, pushing joints —
+  for the tests and tools in other processes. Requests, one JSON object per line:
+  ``{"cmd": "state", "p": [1000, 1001]}`` → the emulator snapshot (motors, P-variables, …);
+  ``{"cmd": "faults", "set": {"drop": 0.5}}`` → the knobs after the change (no "set": read);
+  ``{"cmd": "push", "joint": 0, "force": 200.0}``; ``{"cmd": "offset", "joint": 0,
+  "delta": 0.001}``; ``{"cmd": "command", "line": "#1P"}`` → ``{"reply": "…"}`` (latin-1).
+  Every answer is one line ``{"ok": true, …}`` or ``{"ok": false, "error": "…"}``.
+
+Faults (hil_sim.faults) act on the TCP, UDP and serial replies, never on the control link.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+import itertools
+import json
+import os
+import random
+import selectors
+import socket
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+from typing import Any
+
+from hil_sim.emulator import Emulator
+from hil_sim.ethernet import ERR_FRAMING, EthernetSession, FramingError, request_size
+from hil_sim.faults import FaultConfig, FaultConfigError, FaultInjector
+
+MAX_UDP_PEERS = 64
+MAX_CONTROL_LINE = 65536
+IDLE_POLL_S = 0.02  # how often program output (SEND) is pushed to the serial port
+
+
+def parse_endpoint(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` → (host, port); raises ValueError with a clear message."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"expected HOST:PORT with a port 0..65535, got {text!r}")
+    return host, int(port)
+
+
+def _endpoint_text(sock: socket.socket) -> str:
+    host, port = sock.getsockname()[:2]
+    return f"{host}:{port}"
+
+
+@dataclass
+class _TcpConn:
+    sock: socket.socket
+    session: EthernetSession
+    buffer: bytearray = field(default_factory=bytearray)
+    link: dict[str, Any] = field(default_factory=dict)
+    closing: bool = False
+
+
+@dataclass
+class _ControlConn:
+    sock: socket.socket
+    buffer: bytearray = field(default_factory=bytearray)
+
+
+class EmulatorServer:
+    """Serves one Emulator on the endpoints asked for; ``start()`` / ``stop()``."""
+
+    def __init__(
+        self,
+        emulator: Emulator,
+        *,
+        tcp: tuple[str, int] | None = None,
+        udp: tuple[str, int] | None = None,
+        pty: bool = False,
+        control: tuple[str, int] | None = ("127.0.0.1", 0),
+        faults: FaultConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.emulator = emulator
+        self.faults = faults or FaultConfig()
+        self.injector = FaultInjector(self.faults, random.Random(seed))
+        self._sel = selectors.DefaultSelector()
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._sockets: list[socket.socket] = []
+        self._tcp_conns: dict[int, _TcpConn] = {}
+        self._control_conns: dict[int, _ControlConn] = {}
+        self._udp_peers: dict[Any, tuple[EthernetSession, dict[str, Any]]] = {}
+        self._pending: list[tuple[float, int, Any]] = []  # (due, seq, send callable)
+        self._seq = itertools.count()
+        self._thread: threading.Thread | None = None
+        self._stopping = False
+        self.endpoints: dict[str, str] = {}
+        self._pty_master: int | None = None
+        self._pty_slave: int | None = None
+        self._pty_link: dict[str, Any] = {}
+        self._serial = emulator.serial_session()
+        try:
+            self._sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None))
+            if tcp is not None:
+                self._listen("tcp", tcp, "accept")
+            if udp is not None:
+                self._udp = self._bind_udp(udp)
+            if pty:
+                self._open_pty()
+            if control is not None:
+                self._listen("control", control, "control_accept")
+        except BaseException:
+            self._close_all()
+            raise
+
+    # ------------------------------------------------------------------ set-up
+    def _listen(self, name: str, address: tuple[str, int], kind: str) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._sockets.append(sock)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+        sock.listen(16)
+        sock.setblocking(False)
+        self._sel.register(sock, selectors.EVENT_READ, (kind, None))
+        self.endpoints[name] = _endpoint_text(sock)
+
+    def _bind_udp(self, address: tuple[str, int]) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sockets.append(sock)
+        sock.bind(address)
+        sock.setblocking(False)
+        self._sel.register(sock, selectors.EVENT_READ, ("udp", None))
+        self.endpoints["udp"] = _endpoint_text(sock)
+        return sock
+
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        self._pty_master, self._pty_slave = master, slave
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._sel.register(master, selectors.EVENT_READ, ("pty", None))
+        self.endpoints["pty"] = os.ttyname(slave)
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> dict[str, str]:
+        """Start serving; returns the endpoints opened (name → address or device)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._loop, name="pmac-io", daemon=True)
+            self._thread.start()
+        return dict(self.endpoints)
+
+    def stop(self) -> None:
+        """Stop the I/O thread and close every socket and the pty (idempotent)."""
+        self._stopping = True
+        if self._thread is not None:
+            with contextlib.suppress(OSError):
+                self._wake_w.send(b"x")
+            self._thread.join()
+            self._thread = None
+        self._close_all()
+
+    def __enter__(self) -> EmulatorServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _close_all(self) -> None:
+        for conn in list(self._tcp_conns.values()):
+            conn.sock.close()
+        for cconn in list(self._control_conns.values()):
+            cconn.sock.close()
+        self._tcp_conns.clear()
+        self._control_conns.clear()
+        for sock in self._sockets:
+            sock.close()
+        self._sockets.clear()
+        for fd in (self._pty_master, self._pty_slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._pty_master = self._pty_slave = None
+        self._sel.close()
+        self._wake_r.close()
+        self._wake_w.close()
+
+    # ------------------------------------------------------------------ the loop
+    def _loop(self) -> None:
+        while not self._stopping:
+            timeout = IDLE_POLL_S
+            if self._pending:
+                timeout = max(0.0, min(timeout, self._pending[0][0] - time.monotonic()))
+            for key, _mask in self._sel.select(timeout):
+                kind, conn = key.data
+                if kind == "wake":
+                    return
+                getattr(self, f"_on_{kind}")(key.fileobj, conn)
+            now = time.monotonic()
+            while self._pending and self._pending[0][0] <= now:
+                _due, _seq, send = heapq.heappop(self._pending)
+                send()
+            self._flush_unsolicited()
+
+    def _schedule(self, delay: float, send: Any) -> None:
+        if delay <= 0.0:
+            send()
+        else:
+            heapq.heappush(self._pending, (time.monotonic() + delay, next(self._seq), send))
+
+    # ------------------------------------------------------------------ TCP
+    def _on_accept(self, sock: socket.socket, _conn: Any) -> None:
+        try:
+            client, _addr = sock.accept()
+        except OSError:
+            return
+        client.settimeout(2.0)  # a host that stops reading cannot stall the loop for long
+        client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn = _TcpConn(client, self.emulator.ethernet_session())
+        self._tcp_conns[client.fileno()] = conn
+        self._sel.register(client, selectors.EVENT_READ, ("tcp", conn))
+
+    def _on_tcp(self, sock: socket.socket, conn: _TcpConn) -> None:
+        try:
+            data = sock.recv(65536)
+        except OSError:
+            data = b""
+        if not data:
+            self._drop_tcp(conn)
+            return
+        conn.buffer += data
+        while not conn.closing:
+            try:
+                size = request_size(conn.buffer)
+            except FramingError:
+                # The stream cannot be re-framed: answer once, discard what was buffered.
+                conn.buffer.clear()
+                self._send_tcp(conn, ERR_FRAMING)
+                return
+            if size is None or len(conn.buffer) < size:
+                return
+            packet = bytes(conn.buffer[:size])
+            del conn.buffer[:size]
+            reply = self.emulator.handle_on(conn.session, packet)
+            out = self.injector.apply(reply, conn.link)
+            if out.close:
+                conn.closing = True
+            self._schedule(out.delay_s, lambda c=conn, o=out: self._deliver_tcp(c, o))
+
+    def _deliver_tcp(self, conn: _TcpConn, out: Any) -> None:
+        for packet in out.packets:
+            self._send_tcp(conn, packet)
+        if out.close:
+            self._drop_tcp(conn)
+
+    def _send_tcp(self, conn: _TcpConn, data: bytes) -> None:
+        if conn.sock.fileno() < 0:
+            return
+        try:
+            conn.sock.sendall(data)
+        except OSError:
+            self._drop_tcp(conn)
+
+    def _drop_tcp(self, conn: _TcpConn) -> None:
+        fd = conn.sock.fileno()
+        if fd < 0:
+            return
+        self._sel.unregister(conn.sock)
+        self._tcp_conns.pop(fd, None)
+        conn.sock.close()
+
+    # ------------------------------------------------------------------ UDP
+    def _on_udp(self, sock: socket.socket, _conn: Any) -> None:
+        try:
+            packet, addr = sock.recvfrom(65536)
+        except OSError:
+            return
+        peer = self._udp_peers.get(addr)
+        if peer is None:
+            if len(self._udp_peers) >= MAX_UDP_PEERS:
+                self._udp_peers.pop(next(iter(self._udp_peers)))
+            peer = self._udp_peers[addr] = (self.emulator.ethernet_session(), {})
+        session, link = peer
+        reply = self.emulator.handle_on(session, packet)
+        out = self.injector.apply(reply, link)
+
+        def send(o: Any = out) -> None:
+            for p in o.packets:
+                with contextlib.suppress(OSError):
+                    sock.sendto(p, addr)
+
+        self._schedule(out.delay_s, send)
+
+    # ------------------------------------------------------------------ serial
+    def _on_pty(self, fd: int, _conn: Any) -> None:
+        try:
+            data = os.read(fd, 4096)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return  # no slave open at the moment (EIO); keep serving
+        reply = self.emulator.serial_feed(data, self._serial)
+        if reply:
+            out = self.injector.apply(reply, self._pty_link)
+            self._schedule(out.delay_s, lambda o=out: self._write_pty(b"".join(o.packets)))
+
+    def _write_pty(self, data: bytes) -> None:
+        if self._pty_master is not None and data:
+            with contextlib.suppress(OSError):
+                os.write(self._pty_master, data)
+
+    def _flush_unsolicited(self) -> None:
+        if self._pty_master is None:
+            return
+        with self.emulator.lock:
+            data = self._serial.unsolicited()
+        self._write_pty(data)
+
+    # ------------------------------------------------------------------ control
+    def _on_control_accept(self, sock: socket.socket, _conn: Any) -> None:
+        try:
+            client, _addr = sock.accept()
+        except OSError:
+            return
+        client.settimeout(2.0)
+        conn = _ControlConn(client)
+        self._control_conns[client.fileno()] = conn
+        self._sel.register(client, selectors.EVENT_READ, ("control", conn))
+
+    def _on_control(self, sock: socket.socket, conn: _ControlConn) -> None:
+        try:
+            data = sock.recv(65536)
+        except OSError:
+            data = b""
+        if not data or len(conn.buffer) + len(data) > MAX_CONTROL_LINE:
+            self._sel.unregister(sock)
+            self._control_conns.pop(sock.fileno(), None)
+            sock.close()
+            return
+        conn.buffer += data
+        while b"\n" in conn.buffer:
+            line, _, rest = bytes(conn.buffer).partition(b"\n")
+            conn.buffer[:] = rest
+            answer = self._control(line)
+            try:
+                sock.sendall(json.dumps(answer).encode() + b"\n")
+            except OSError:
+                return
+
+    def _control(self, line: bytes) -> dict[str, Any]:
+        try:
+            req = json.loads(line)
+            if not isinstance(req, dict):
+                raise ValueError("a request is a JSON object")
+            return {"ok": True, **self._control_request(req)}
+        except (ValueError, KeyError, TypeError, IndexError, FaultConfigError) as exc:
+            return {"ok": False, "error": str(exc)}
+
+    def _control_request(self, req: dict[str, Any]) -> dict[str, Any]:
+        cmd = req.get("cmd")
+        emu = self.emulator
+        if cmd == "state":
+            return emu.snapshot([int(n) for n in req.get("p", [])])
+        if cmd == "faults":
+            if "set" in req:
+                self.faults.update(req["set"])
+            return {"faults": self.faults.as_dict()}
+        if cmd == "push":
+            emu.push(int(req["joint"]), float(req["force"]))
+            return {}
+        if cmd == "offset":
+            emu.offset(int(req["joint"]), float(req["delta"]))
+            return {}
+        if cmd == "command":
+            return {"reply": emu.command(str(req["line"])).decode("latin-1")}
+        raise ValueError(f"unknown cmd {cmd!r}; known: state, faults, push, offset, command")
