@@ -14,17 +14,17 @@ machine:                     # required
   #   kind             slider | wheel
   #   motor            PMAC motor number #n (1..32), unique
   #   counts_per_unit  > 0, encoder counts per joint unit (22-bit encoder: 4,194,304 counts/turn;
-  #                    slider: /0.01 m lead = 419,430,400 counts/m; wheel: ×20/2π counts/rad)
+  #                    slider: /0.01 m lead = 419,430,400 counts/m; wheel: ×20/2π = 13,350,884.29 counts/rad)
   #   output_scale     > 0, joint force (N) / torque (N·m) at +100 % of Ixx69 (amplifier current limit)
   #   limits           [min, max], min < max, position in joint units; the supervisor aborts outside
   #   max_velocity     > 0, joint units/s; used to scale the RBF input and as a sanity limit
   joints:
     - {name: left_slider_1,  kind: slider, motor: 1, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: left_slider_2,  kind: slider, motor: 2, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
-    - {name: left_wheel,     kind: wheel,  motor: 3, counts_per_unit: 13350629.15, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
+    - {name: left_wheel,     kind: wheel,  motor: 3, counts_per_unit: 13350884.29, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
     - {name: right_slider_1, kind: slider, motor: 4, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_slider_2, kind: slider, motor: 5, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
-    - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350629.15, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
+    - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350884.29, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
   # The nominal mechanism (PLANT.md): what the controller's model M̂, Ĉ, Ĝ and the trajectory's
   # inverse kinematics believe. The emulated plant perturbs it by plant.model_error. All required.
   #   link1, link2 > 0 m; slider_spacing > 0 m (x of slider 2); wheel_ratio > 0 (θ = φ / ratio);
@@ -56,12 +56,19 @@ controller:                  # required
     k3: 56.69           # default 56.69
     k4: 229.54          # default 229.54
     alpha: 0.52         # in (0, 1); default 0.52
-    beta: 1.01          # >= 1; default 1.01
+    beta: 1.01          # > 1; default 1.01
     eps: 1.0e-4         # joint units, floor of |e| in |e|^(α−1); default 1e-4
     w_law: paper        # paper | uniform; default paper
-    use_bias: false     # false: the RBF learns F = f + D; true: the RBF learns D only; default false
+    # use_bias and gamma are tuned, not the paper's (it gives no RBF settings): found with
+    # `umac-ctrl simulate` on the untouched reference plant, full 26-s cycle at κ = 1 and
+    # κ = 10, over use_bias × γ ∈ 500…20000 × width ∈ 0.5…3. With the nominal bias
+    # compensated the network only learns D, which lowers RMSE on every joint. γ = 1000 is
+    # the largest γ whose loop stays regular: from γ ≈ 2000 the 1-ms adaptive loop chatters,
+    # MASSE then moves by 1–3 % under a 1e-12 m change of the initial state (and under
+    # step halving), and from γ ≈ 5000 (or width ≥ 2) the late-cycle error grows.
+    use_bias: true      # false: the RBF learns F = f + D; true: the RBF learns D only; default false
     adapt: gradient     # gradient | paper; default gradient
-    gamma: 500.0        # adaptation gain γ (unused for adapt: paper); default 500
+    gamma: 1000.0       # adaptation gain γ (unused for adapt: paper); default 500
     leakage: 0.0        # σ-modification, >= 0; default 0
     w_max: 1.0e4        # projection bound on ‖Ŵ_i‖; default 1e4
     width: 1.0          # Gaussian width b; default 1

@@ -13,17 +13,17 @@ machine:                     # required
   #   kind             slider | wheel
   #   motor            PMAC motor number #n (1..32), unique
   #   counts_per_unit  > 0, encoder counts per joint unit (22-bit encoder: 4,194,304 counts/turn;
-  #                    slider: /0.01 m lead = 419,430,400 counts/m; wheel: ×20/2π counts/rad)
+  #                    slider: /0.01 m lead = 419,430,400 counts/m; wheel: ×20/2π = 13,350,884.29 counts/rad)
   #   output_scale     > 0, joint force (N) / torque (N·m) at +100 % of Ixx69
   #   limits           [min, max], min < max, position in joint units; the supervisor aborts outside
   #   max_velocity     > 0, joint units/s; scales the RBF input and is a sanity limit
   joints:
     - {name: left_slider_1,  kind: slider, motor: 1, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: left_slider_2,  kind: slider, motor: 2, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
-    - {name: left_wheel,     kind: wheel,  motor: 3, counts_per_unit: 13350629.15, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
+    - {name: left_wheel,     kind: wheel,  motor: 3, counts_per_unit: 13350884.29, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
     - {name: right_slider_1, kind: slider, motor: 4, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_slider_2, kind: slider, motor: 5, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
-    - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350629.15, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
+    - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350884.29, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
   # The nominal mechanism (PLANT.md) of the controller's model M̂, Ĉ, Ĝ and the trajectory's
   # inverse kinematics; all keys required.
   #   link1, link2 > 0 m; slider_spacing > 0 m (x of slider 2); wheel_ratio > 0 (θ = φ / ratio);
@@ -50,7 +50,7 @@ controller:                  # required
     k3: 56.69           # default 56.69
     k4: 229.54          # default 229.54
     alpha: 0.52         # default 0.52, in (0, 1)
-    beta: 1.01          # default 1.01, >= 1
+    beta: 1.01          # default 1.01, > 1
     eps: 1.0e-4         # joint units; floor of |e| in |e|^(α−1); default 1e-4
     w_law: paper        # paper | uniform; default paper
     use_bias: false     # false: the RBF learns F = f + D; true: the RBF learns D only; default false

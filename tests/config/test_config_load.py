@@ -106,7 +106,7 @@ def test_exponent_without_a_dot_is_a_number():
 def test_controller_kwargs_fill_rbf_scaling_from_the_joints():
     cfg = load_config(EMULATOR)
     kwargs = controller_kwargs(cfg)
-    assert kwargs["k1"] == 3.0 and kwargs["w_law"] == "paper" and kwargs["use_bias"] is False
+    assert kwargs["k1"] == 3.0 and kwargs["w_law"] == "paper" and kwargs["use_bias"] is True
     assert "centres" not in kwargs and "w0" not in kwargs
     np.testing.assert_allclose(kwargs["q_center"], [0.36, 0.36, 9.5] * 2)
     np.testing.assert_allclose(kwargs["q_span"], [0.21, 0.21, 10.5] * 2)

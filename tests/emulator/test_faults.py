@@ -144,7 +144,7 @@ def test_push_and_offset_move_the_joint(control, emu):
     before = emu.motor(3)["counts"]
     assert control(cmd="offset", joint=2, delta=0.01)["ok"]
     emu.advance_ticks(1)
-    assert emu.motor(3)["counts"] - before == pytest.approx(0.01 * 13350629.15, rel=0.01)
+    assert emu.motor(3)["counts"] - before == pytest.approx(0.01 * 13350884.29, rel=0.01)
     assert control(cmd="push", joint=2, force=100.0)["ok"]
     emu.advance(0.2)
     assert emu.motor(3)["output_pct"] < -30.0  # the loop pushes back against +100 N·m

@@ -1,0 +1,242 @@
+"""In-process closed-loop runs: a controller on the emulated plant, no PMAC, no sockets.
+
+The controller runs at dt = 1 / loop.rate_hz on the exact plant state (ideal model), or, with
+``hardware_model``, on encoder counts sampled at the servo clock with outputs through the
+amplifiers (DAC quantisation, saturation at ±100 %; an output takes effect at the next servo
+tick). The plant starts at q_d(0) + trajectory.initial_error, q̇_d(0). ``simulate_batch``
+runs R Monte Carlo variations of the plant at once (``hil_sim.batch``) with one single-run
+controller per run.
+
+This module composes hil_sim with the control core, so only ``umac-ctrl simulate`` and tests
+import it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hil_sim.batch import BatchPlant
+from hil_sim.drives import Amplifiers, Encoders
+from hil_sim.plant import Plant
+from hil_sim.simulation import PlantSim
+from umac_ctrl.config import controller_kwargs
+from umac_ctrl.control import make_controller
+from umac_ctrl.control.metrics import tracking_metrics
+from umac_ctrl.mechanism import KinematicsError
+from umac_ctrl.trajectory import Trajectory, trajectory_from_config
+
+#: The plant's integration scheme: halving its 1-ms step changes the tracking metrics by far
+#: less than 1 % (tests/simulate/test_step_halving.py), at half the cost of RK4.
+PLANT_METHOD = "midpoint"
+
+#: A run whose |e| exceeds this multiple of safety.following_error_limit has diverged.
+DIVERGENCE_FACTOR = 100.0
+
+Progress = Callable[[float], None]
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run: the recorded signals, the metrics and how it ended."""
+
+    controller: str
+    t: np.ndarray  # (K,)
+    q: np.ndarray  # (K, n) as the controller saw it
+    e: np.ndarray  # (K, n) q − q_d
+    u: np.ndarray  # (K, n) controller output, unsaturated
+    metrics: list[dict]
+    diverged: bool = False
+    reason: str | None = None
+    saturation: np.ndarray = field(default_factory=lambda: np.zeros(0))  # fraction |u| > limit
+
+
+def _setup(cfg: Any, name: str, traj: Trajectory) -> tuple[float, np.ndarray, np.ndarray, Any]:
+    dt = 1.0 / cfg.loop.rate_hz
+    qd, dqd, _ = traj.sample(0.0)
+    q0 = qd + np.asarray(cfg.trajectory.initial_error, dtype=float)
+    return dt, q0, dqd, controller_kwargs(cfg, name)
+
+
+def _limits(cfg: Any) -> tuple[np.ndarray, np.ndarray]:
+    scale = np.array([j.output_scale for j in cfg.machine.joints], dtype=float)
+    bound = DIVERGENCE_FACTOR * np.asarray(cfg.safety.following_error_limit, dtype=float)
+    return scale, bound
+
+
+def _metrics(cfg: Any, t: np.ndarray, e: np.ndarray) -> list[dict]:
+    tr = cfg.trajectory
+    names = [j.name for j in cfg.machine.joints]
+    return tracking_metrics(t, e, names, tr.t_ss, tr.tank_window, tr.convergence_threshold)
+
+
+def simulate_run(
+    cfg: Any,
+    controller: str | None = None,
+    *,
+    duration: float | None = None,
+    seed: int | None = None,
+    hardware_model: bool = False,
+    substeps: int = 1,
+    method: str = PLANT_METHOD,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run ``controller`` (default cfg.controller.name) on the plant of ``cfg``.
+
+    ``substeps`` integrates the ideal-model plant at dt / substeps (for step-halving checks);
+    the hardware model always integrates once per servo tick.
+    """
+    name = controller or cfg.controller.name
+    traj = trajectory_from_config(cfg)
+    duration = traj.duration if duration is None else duration
+    dt, q0, dq0, gains = _setup(cfg, name, traj)
+    plant = Plant(cfg.machine, cfg.plant, seed)
+    ctrl = make_controller(name, cfg.n_joints, plant.nominal_model(), dt, **gains)
+    sim = PlantSim(plant, q0, dq0, method=method)
+    scale, bound = _limits(cfg)
+    steps = round(duration / dt) + 1
+    n = cfg.n_joints
+    t_log, q_log, e_log, u_log = (
+        np.empty(steps),
+        np.empty((steps, n)),
+        np.empty((steps, n)),
+        np.empty((steps, n)),
+    )
+    qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
+    read = _HardwareLoop(cfg, sim) if hardware_model else None
+    reason = None
+    k = 0
+    try:
+        for k in range(steps):
+            t = k * dt
+            traj.sample_into(t, qd, dqd, ddqd)
+            if read is None:
+                q, dq = sim.q, sim.dq
+            else:
+                q, dq = read.measure(t)
+            e = q - qd
+            t_log[k], q_log[k], e_log[k] = t, q, e
+            if not (np.abs(e) < bound).all():
+                reason = (
+                    f"|e| beyond {DIVERGENCE_FACTOR:g}× the following-error limit at t = {t:.3f} s"
+                )
+                break
+            u = ctrl.step(t, q, dq, qd, dqd, ddqd)
+            u_log[k] = u
+            if read is None:
+                for _ in range(substeps):
+                    sim.step(dt / substeps, u)
+            else:
+                read.command(u)
+            if progress is not None and k % 500 == 0:
+                progress(k / steps)
+    except (KinematicsError, ValueError, FloatingPointError) as exc:
+        # NonFiniteInput and the amplifiers' refusal of NaN are ValueErrors too.
+        reason = f"{type(exc).__name__} at t = {k * dt:.3f} s: {exc}"
+    kept = k if reason is not None else steps
+    u_kept = u_log[:kept]
+    result = RunResult(
+        controller=name,
+        t=t_log[:kept],
+        q=q_log[:kept],
+        e=e_log[:kept],
+        u=u_kept,
+        metrics=[] if reason else _metrics(cfg, t_log, e_log),
+        diverged=reason is not None,
+        reason=reason,
+        saturation=np.mean(np.abs(u_kept) > scale, axis=0) if kept else np.zeros(n),
+    )
+    if progress is not None:
+        progress(1.0)
+    return result
+
+
+class _HardwareLoop:
+    """Encoders sampled and outputs applied on servo ticks between control instants."""
+
+    def __init__(self, cfg: Any, sim: PlantSim) -> None:
+        self.sim = sim
+        self.tick = 1.0 / cfg.plant.servo_hz
+        self.encoders = Encoders(cfg.machine, cfg.plant)
+        self.amps = Amplifiers(cfg.machine, cfg.plant)
+        self.host_cpu = np.array([j.counts_per_unit for j in cfg.machine.joints], dtype=float)
+        self.applied = np.zeros(cfg.n_joints)
+        self.pending: np.ndarray | None = None
+        self.ticks = 0
+
+    def measure(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Run the servo ticks up to time t; q, q̇ from the last tick's encoder reading."""
+        sim, enc = self.sim, self.encoders
+        while self.ticks * self.tick <= t:
+            enc.sample(sim.q)
+            if self.pending is not None:
+                self.applied, self.pending = self.pending, None
+            sim.step(self.tick, self.applied)
+            self.ticks += 1
+        return enc.position / self.host_cpu, enc.velocity * (1.0 / self.tick) / self.host_cpu
+
+    def command(self, u: np.ndarray) -> None:
+        """The output for the next servo tick, through the DAC."""
+        self.pending = self.amps.tau_from_percent(100.0 * u / self.amps.output_scale)
+
+
+@dataclass
+class BatchResult:
+    """R Monte Carlo runs of one controller: per-run RMSE and which runs diverged."""
+
+    controller: str
+    rmse: np.ndarray  # (R, n), NaN for diverged runs
+    diverged: np.ndarray  # (R,) bool
+
+
+def simulate_batch(
+    cfg: Any,
+    controller: str | None = None,
+    *,
+    runs: int,
+    duration: float | None = None,
+    seed: int | None = None,
+    progress: Progress | None = None,
+) -> BatchResult:
+    """``runs`` variations of the plant (load ±40 %, friction ×0.5–2, disturbance phases)."""
+    name = controller or cfg.controller.name
+    traj = trajectory_from_config(cfg)
+    duration = traj.duration if duration is None else duration
+    dt, q0, dq0, gains = _setup(cfg, name, traj)
+    plant = BatchPlant(cfg.machine, cfg.plant, runs, seed)
+    model = plant.nominal_model()
+    ctrls = [make_controller(name, cfg.n_joints, model, dt, **gains) for _ in range(runs)]
+    sim = PlantSim(plant, q0, dq0, method=PLANT_METHOD)
+    _, bound = _limits(cfg)
+    n = cfg.n_joints
+    qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
+    u = np.zeros((runs, n))
+    sq = np.zeros((runs, n))
+    alive = np.ones(runs, dtype=bool)
+    steps = round(duration / dt) + 1
+    for k in range(steps):
+        t = k * dt
+        traj.sample_into(t, qd, dqd, ddqd)
+        q, dq = sim.q, sim.dq
+        e = q - qd
+        with np.errstate(invalid="ignore"):
+            alive &= np.all(np.abs(e) < bound, axis=1)
+        sq += np.where(alive[:, None], e * e, 0.0)
+        for r in np.flatnonzero(alive):
+            try:
+                u[r] = ctrls[r].step(t, q[r], dq[r], qd, dqd, ddqd)
+            except ValueError:
+                alive[r] = False
+        u[~alive] = 0.0  # a dead run coasts without input; its result is discarded
+        sim.step(dt, u)
+        if progress is not None and k % 500 == 0:
+            progress(k / steps)
+    if progress is not None:
+        progress(1.0)
+    rmse = np.sqrt(sq / steps)
+    rmse[~alive] = math.nan
+    return BatchResult(controller=name, rmse=rmse, diverged=~alive)

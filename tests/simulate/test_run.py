@@ -1,0 +1,39 @@
+"""The in-process run driver: initial state, the hardware model, saturation accounting."""
+
+import numpy as np
+
+from umac_ctrl.config import override
+from umac_ctrl.simulation import simulate_batch, simulate_run
+
+
+def test_run_starts_at_the_configured_initial_error(cfg):
+    res = simulate_run(cfg, "pd", duration=0.05)
+    np.testing.assert_allclose(res.e[0], cfg.trajectory.initial_error, rtol=0, atol=1e-15)
+    assert res.t[-1] == 0.05 and len(res.t) == 51 and not res.diverged
+
+
+def test_hardware_model_reads_whole_encoder_counts(cfg):
+    res = simulate_run(cfg, "iftstsmc", duration=0.2, hardware_model=True)
+    cpu = np.array([j.counts_per_unit for j in cfg.machine.joints])
+    counts = res.q * cpu
+    np.testing.assert_allclose(counts, np.rint(counts), rtol=0, atol=1e-6)
+    ideal = simulate_run(cfg, "iftstsmc", duration=0.2)
+    assert not np.array_equal(res.e, ideal.e)
+    assert np.abs(res.e[-1] - ideal.e[-1]).max() < 1e-3  # same loop, small differences
+
+
+def test_saturation_is_counted_and_clipped_by_the_amplifiers(cfg):
+    weak = override(cfg, "machine.joints[0].output_scale", 50.0)  # far below gravity
+    ideal = simulate_run(weak, "iftstsmc", duration=0.3)
+    hw = simulate_run(weak, "iftstsmc", duration=0.3, hardware_model=True)
+    assert ideal.saturation[0] > 0.9 and ideal.saturation[1] == 0.0
+    # Ideal: the plant still gets the unsaturated force; hardware: at most 50 N, so it sags.
+    assert abs(ideal.e[-1, 0]) < 2e-3 < abs(hw.e[-1, 0])
+
+
+def test_batch_rmse_per_run(cfg):
+    res = simulate_batch(cfg, "ftstsmc", runs=4, duration=0.3, seed=1)
+    assert res.rmse.shape == (4, 6) and not res.diverged.any()
+    assert len(np.unique(res.rmse[:, 0])) == 4  # the runs really differ
+    again = simulate_batch(cfg, "ftstsmc", runs=4, duration=0.3, seed=1)
+    np.testing.assert_array_equal(res.rmse, again.rmse)
