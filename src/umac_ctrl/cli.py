@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from umac_ctrl import __version__
@@ -66,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     parser, module = build_parser(selected)
     args = parser.parse_args(argv)
     try:
-        return int(module.run(args))
+        code = int(module.run(args))
+        sys.stdout.flush()  # inside the try: a closed pipe shows up here, not at exit
+        return code
     except ConfigError as exc:
         # Each problem line already names the file and the key.
         print("\n".join(exc.problems), file=sys.stderr)
@@ -76,6 +79,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (`umac-ctrl simulate --json | head`): not an error of ours.
+        # Point stdout at /dev/null so the interpreter's final flush does not raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":
