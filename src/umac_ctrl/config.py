@@ -23,13 +23,14 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 import yaml
 
 from umac_ctrl.control import CONTROLLERS as _LAWS
 from umac_ctrl.errors import ConfigError, UsageError
+from umac_ctrl.pmac.errors import TransportUrlError
+from umac_ctrl.pmac.urls import URL_FORMS, Endpoint, parse_url
 from umac_ctrl.validation import (
     BAD,
     Checker,
@@ -57,10 +58,6 @@ from umac_ctrl.validation import (
 )
 
 CONTROLLERS = tuple(_LAWS)
-#: Turbo PMAC baud rates selectable through I54 (0..15); 38400 is the common setting.
-SERIAL_BAUDS = (600, 900, 1200, 1800, 2400, 3600, 4800, 7200, 9600, 14400, 19200, 28800,
-                38400, 57600, 76800, 115200)
-DEFAULT_SERIAL_BAUD = 38400
 #: Node count of the default RBF centres (CONTROL.md), needed to check a w0 given without centres.
 DEFAULT_RBF_NODES = 5
 #: The joint kinds the electro-coating cycle drives, per side (PLANT.md).
@@ -339,50 +336,12 @@ def _check_loop(loop: Loop, path: str, ctx: Context) -> None:
 # =========================================================================== transport
 
 
-@dataclass(frozen=True)
-class Endpoint:
-    """A parsed ``transport.url``: host/port for tcp and udp, device/baud for serial."""
-
-    scheme: str
-    host: str | None = None
-    port: int | None = None
-    device: str | None = None
-    baud: int | None = None
-
-
-_HOST = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]")
-_URL_FORMS = "tcp://host:port, udp://host:port, serial:///dev/ttyX?baud=N or sim://"
-
-
 def parse_transport_url(url: str) -> Endpoint:
-    """Parse a transport URL; raises ``Invalid`` (a UsageError, 'expected …, got …')."""
-    if not isinstance(url, str) or "://" not in url:
-        fail(_URL_FORMS, url)
-    scheme, rest = url.split("://", 1)
-    if scheme in ("tcp", "udp"):
-        host, sep, port = rest.rpartition(":")
-        if not sep or not _HOST.fullmatch(host):
-            fail(f"{scheme}://host:port", url)
-        if not port.isdigit() or not 0 <= int(port) <= 65535:
-            fail(f"{scheme}://host:port with a port in 0..65535", url)
-        return Endpoint(scheme, host=host.strip("[]"), port=int(port))
-    if scheme == "serial":
-        parts = urlsplit(url)
-        if parts.netloc or not parts.path.startswith("/") or parts.path == "/" or parts.fragment:
-            fail("serial:///dev/ttyX?baud=N (an absolute device path)", url)
-        query = parse_qs(parts.query, keep_blank_values=True)
-        if set(query) - {"baud"} or len(query.get("baud", [""])) != 1:
-            fail("serial:///dev/ttyX?baud=N (baud is the only option)", url)
-        baud_text = query.get("baud", [str(DEFAULT_SERIAL_BAUD)])[0]
-        if not baud_text.isdigit() or int(baud_text) not in SERIAL_BAUDS:
-            fail("a baud rate the PMAC supports (I54: 9600, 19200, 38400, 57600, 115200, …)",
-                 url)
-        return Endpoint(scheme, device=parts.path, baud=int(baud_text))
-    if scheme == "sim":
-        if rest:
-            fail("sim:// with nothing after it", url)
-        return Endpoint(scheme)
-    fail(_URL_FORMS, url)
+    """Parse a transport URL with the client's own parser; raises ``Invalid`` (a UsageError)."""
+    try:
+        return parse_url(url)
+    except TransportUrlError as exc:
+        fail(exc.expected, url)
 
 
 def _url(value: Any, path: str, ctx: Context) -> str:
@@ -390,7 +349,7 @@ def _url(value: Any, path: str, ctx: Context) -> str:
     return value
 
 
-_url.expected = _URL_FORMS
+_url.expected = URL_FORMS
 
 
 @dataclass(frozen=True)

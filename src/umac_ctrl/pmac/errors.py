@@ -43,3 +43,8 @@ class GuardError(ValueError):
 
 class TransportUrlError(UsageError, ValueError):
     """A transport URL that cannot be opened as written (bad scheme, host, port or option)."""
+
+    def __init__(self, expected: str, url: object) -> None:
+        self.expected = expected
+        self.url = url
+        super().__init__(f"transport URL: expected {expected}, got {url!r}")
