@@ -1,0 +1,66 @@
+"""`umac-ctrl dry-run`: the full stack against the emulator, started as a separate process.
+
+The emulator runs in its own process on free loopback ports; the loop talks to it over TCP,
+UDP or its pseudo-terminal exactly as it would to the UMAC, in real time at loop.rate_hz.
+Exit codes: 0 the run completed, 1 it failed, was aborted or interrupted (SIGINT and SIGTERM
+both give 1; the stop reason says which), 2 bad usage or config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from umac_ctrl.config import parse_transport_url
+from umac_ctrl.errors import UsageError
+from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
+from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_printer
+from umac_ctrl.runtime.session import run_session
+
+SCHEMES = ("tcp", "udp", "serial")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser, default_config=True)
+    parser.add_argument("--transport", choices=SCHEMES,
+                        help="link to the emulator (default: the scheme of transport.url)")
+
+
+def emulator_url(scheme: str, endpoints: dict[str, str], config_url: str) -> str:
+    """The URL of the started emulator's endpoint for ``scheme``."""
+    if scheme == "serial":
+        baud = parse_transport_url(config_url).baud if config_url.startswith("serial") else None
+        return f"serial://{endpoints['pty']}" + (f"?baud={baud}" if baud else "")
+    return f"{scheme}://{endpoints[scheme]}"
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = load(args)
+    if cfg.transport.target != "emulator":
+        raise UsageError(f"{cfg.source}: transport.target is {cfg.transport.target!r}: dry-run "
+                         "drives only the emulator (use `umac-ctrl run` for the UMAC)")
+    scheme = args.transport or parse_transport_url(cfg.transport.url).scheme
+    if scheme not in SCHEMES:
+        raise UsageError(f"--transport: dry-run needs tcp, udp or serial, got {scheme!r}")
+    emulator = EmulatorProcess(cfg.source, tcp=scheme == "tcp", udp=scheme == "udp",
+                               pty=scheme == "serial")
+    try:
+        endpoints = emulator.start()
+    except EmulatorStartError as exc:
+        print(f"umac-ctrl dry-run: {exc}", file=sys.stderr)
+        return 1
+    rt = cfg.loop.realtime
+    if rt.sched_fifo:
+        # Below the loop, so that the loop's deadlines win; the emulator stands in for a
+        # controller that is hard real-time, so measuring the loop needs it not to lag.
+        refused = emulator.make_realtime(max(1, rt.priority - 10))
+        if refused:
+            print(f"umac-ctrl dry-run: warning: {refused}", file=sys.stderr)
+    try:
+        result = run_session(
+            cfg, emulator_url(scheme, endpoints, cfg.transport.url), expect_emulator=True,
+            duration=args.duration, log_path=args.log, on_stats=status_printer(not args.json),
+        )
+    finally:
+        emulator.stop()
+    return finish(args, result, cfg)

@@ -1,0 +1,160 @@
+"""Real-time set-up of the loop thread: each measure applied when permitted, reported, undoable.
+
+Nothing here raises for lack of privilege: a refused measure is recorded with its reason and a
+warning is logged, and the loop runs anyway (slower to wake, that is all).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import logging
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+log = logging.getLogger(__name__)
+
+_MCL_CURRENT = 1
+_MCL_FUTURE = 2
+_PR_SET_TIMERSLACK = 29
+_PR_GET_TIMERSLACK = 30
+
+
+@dataclass(frozen=True)
+class RealtimeOptions:
+    """What to apply; the fields of config ``loop.realtime``."""
+
+    sched_fifo: bool = False
+    priority: int = 80
+    cpu: int | None = None
+    mlockall: bool = False
+    gc_freeze: bool = True
+    timer_slack_ns: int | None = None
+
+    @classmethod
+    def from_config(cls, realtime) -> RealtimeOptions:
+        """From ``cfg.loop.realtime``."""
+        return cls(
+            sched_fifo=bool(realtime.sched_fifo),
+            priority=int(realtime.priority),
+            cpu=None if realtime.cpu is None else int(realtime.cpu),
+            mlockall=bool(realtime.mlockall),
+            gc_freeze=bool(realtime.gc_freeze),
+            timer_slack_ns=(
+                None if realtime.timer_slack_ns is None else int(realtime.timer_slack_ns)
+            ),
+        )
+
+
+@dataclass
+class RealtimeSetup:
+    """What was applied and refused, and how to undo it (``restore``)."""
+
+    applied: list[str] = field(default_factory=list)
+    refused: list[str] = field(default_factory=list)
+    _undo: list[Callable[[], None]] = field(default_factory=list, repr=False)
+
+    def restore(self) -> None:
+        """Undo everything applied, in reverse order; safe to call twice."""
+        while self._undo:
+            undo = self._undo.pop()
+            try:
+                undo()
+            except OSError as exc:  # e.g. the old policy is no longer permitted
+                log.warning("real-time: could not undo a setting: %s", exc)
+
+    def report(self) -> dict[str, list[str]]:
+        return {"applied": list(self.applied), "refused": list(self.refused)}
+
+    def _refuse(self, what: str, why: object) -> None:
+        self.refused.append(f"{what}: {why}")
+        log.warning("real-time: %s refused (%s); running without it", what, why)
+
+
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
+def _sched_fifo(setup: RealtimeSetup, priority: int) -> None:
+    what = f"SCHED_FIFO priority {priority}"
+    if not hasattr(os, "sched_setscheduler"):
+        setup._refuse(what, "not supported on this platform")
+        return
+    old_policy = os.sched_getscheduler(0)
+    old_param = os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, ValueError) as exc:
+        setup._refuse(what, f"{exc} (needs root or CAP_SYS_NICE and LimitRTPRIO)")
+        return
+    setup.applied.append(what)
+    setup._undo.append(lambda: os.sched_setscheduler(0, old_policy, old_param))
+
+
+def _affinity(setup: RealtimeSetup, cpu: int) -> None:
+    what = f"CPU affinity {cpu}"
+    old = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except (OSError, ValueError) as exc:
+        setup._refuse(what, exc)
+        return
+    setup.applied.append(what)
+    setup._undo.append(lambda: os.sched_setaffinity(0, old))
+
+
+def _mlockall(setup: RealtimeSetup) -> None:
+    libc = _libc()
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+        err = ctypes.get_errno()
+        setup._refuse("mlockall", f"{os.strerror(err)} (raise LimitMEMLOCK)")
+        return
+    setup.applied.append("mlockall(MCL_CURRENT|MCL_FUTURE)")
+    setup._undo.append(libc.munlockall)
+
+
+def _timer_slack(setup: RealtimeSetup, slack_ns: int) -> None:
+    what = f"timer slack {slack_ns} ns"
+    libc = _libc()
+    libc.prctl.restype = ctypes.c_int
+    old = libc.prctl(_PR_GET_TIMERSLACK, 0, 0, 0, 0)
+    if old < 0 or libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0) != 0:
+        setup._refuse(what, os.strerror(ctypes.get_errno()))
+        return
+    setup.applied.append(what)
+    setup._undo.append(lambda: libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(old), 0, 0, 0))
+
+
+def _gc_freeze(setup: RealtimeSetup) -> None:
+    was_enabled = gc.isenabled()
+    # Collect once so that start-up garbage is not frozen, then move the survivors out of the
+    # collector's reach: with gc disabled the loop never pauses for a collection.
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    setup.applied.append("gc.freeze() + gc.disable()")
+
+    def undo() -> None:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+
+    setup._undo.append(undo)
+
+
+def apply_realtime(options: RealtimeOptions) -> RealtimeSetup:
+    """Apply ``options`` to the calling thread/process; never raises for lack of privilege."""
+    setup = RealtimeSetup()
+    if options.timer_slack_ns is not None:
+        _timer_slack(setup, options.timer_slack_ns)
+    if options.cpu is not None:
+        _affinity(setup, options.cpu)
+    if options.mlockall:
+        _mlockall(setup)
+    if options.sched_fifo:
+        _sched_fifo(setup, options.priority)
+    if options.gc_freeze:
+        _gc_freeze(setup)
+    return setup

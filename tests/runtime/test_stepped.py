@@ -1,0 +1,182 @@
+"""The full stack in stepped mode: client, codec and emulator in-process behind sim://.
+
+Deterministic and fast; each abort cause the emulator can provoke in-process is provoked here
+and must end with every motor killed in the emulator and the log closed with the reason.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from hil_sim.emulator import Emulator
+from umac_ctrl.config import default_config_path, load_config, override
+from umac_ctrl.logs.reader import read_log
+from umac_ctrl.runtime import service as service_module
+from umac_ctrl.runtime.service import TargetMismatch
+from umac_ctrl.runtime.stepped import make_emulator, stepped_run
+from umac_ctrl.simulation import simulate_run
+from umac_ctrl.trajectory import trajectory_from_config
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(default_config_path())
+
+
+def _run(cfg, tmp_path, duration, at_second=None, **kw):
+    """A stepped run; ``at_second(emulator, k)`` is called once per virtual second."""
+    emu = make_emulator(cfg)
+    log = tmp_path / "run.mcap"
+    calls = []
+
+    def on_stats(snap):
+        calls.append(snap["cycles"])
+        if at_second is not None:
+            at_second(emu, len(calls))
+
+    result = stepped_run(cfg, emulator=emu, duration=duration, log_path=log,
+                         on_stats=on_stats, **kw)
+    return result, emu, read_log(log)
+
+
+def _assert_safe_end(result, emu, log):
+    assert emu.snapshot()["all_killed"]
+    assert log.complete
+    assert log.stop_reason == result.stop_reason
+
+
+# Tolerance of the stepped full stack against `simulate --hardware-model`: both quantise the
+# encoders and the DAC and apply outputs on servo ticks, but the loop writes cycle k's outputs
+# with the exchange of cycle k+1 (one period later), which simulate does not model. RMSE is
+# dominated by the start transient and agrees within 1 % (measured 0.1–0.7 % over 4 s); MASSE,
+# a maximum over the steady state where the errors are a tenth of a millimetre, is where the
+# extra period shows (measured 0.16 vs 0.08 mm on slider 1): it is held to 0.2 mm / 0.2 mrad.
+RMSE_TOL = 0.03
+MASSE_ABS_TOL = 2e-4
+
+
+def test_full_stack_matches_the_in_process_simulation(cfg, tmp_path):
+    result, emu, log = _run(cfg, tmp_path, 4.0)
+    assert result.completed and result.stop_reason == "completed"
+    assert result.exit_code == 0
+    assert result.loop["cycles"] == 4000
+    assert result.loop["missed"] == 0
+    assert result.loop["round_trips_per_cycle"] == 1.0
+    assert result.loop["comm_failures"] == 0
+    _assert_safe_end(result, emu, log)
+    assert log.cycles == 4000
+    sim = simulate_run(cfg, duration=4.0, hardware_model=True, seed=cfg.plant.seed)
+    for ours, ref in zip(result.joints, sim.metrics, strict=True):
+        assert ours["name"] == ref["name"]
+        assert ours["rmse"] == pytest.approx(ref["rmse"], rel=RMSE_TOL)
+        assert ours["masse"] == pytest.approx(ref["masse"], abs=MASSE_ABS_TOL)
+
+
+def test_same_seed_is_bit_identical(cfg, tmp_path):
+    a, _, log_a = _run(cfg, tmp_path / "a", 0.5)
+    b, _, log_b = _run(cfg, tmp_path / "b", 0.5)
+    assert np.array_equal(log_a.state["q"], log_b.state["q"])
+    assert np.array_equal(log_a.control["u_raw"], log_b.control["u_raw"])
+    assert [j["rmse"] for j in a.joints] == [j["rmse"] for j in b.joints]
+
+
+@pytest.mark.slow  # tracemalloc slows the emulator down about 25×
+def test_the_loop_keeps_no_memory_per_cycle(cfg, tmp_path):
+    runtime_dir = os.path.dirname(service_module.__file__)  # src/umac_ctrl/runtime
+    snaps = []
+
+    def at_second(emu, n):
+        if n == 1:
+            tracemalloc.start()
+        if n in (2, 3):  # both after start(), so the same objects are traced in each
+            snaps.append(tracemalloc.take_snapshot())
+
+    try:
+        _run(cfg, tmp_path, 3.1, at_second)
+    finally:
+        tracemalloc.stop()
+    grown = [
+        d for d in snaps[1].compare_to(snaps[0], "lineno")
+        if d.size_diff > 0 and d.traceback[0].filename.startswith(runtime_dir)
+    ]
+    # 1000 cycles ran between the snapshots: anything kept per cycle would be at least
+    # 24 kB (one float each); what remains are counters that became larger ints.
+    assert sum(d.size_diff for d in grown) < 2048, [(str(d.traceback), d.size_diff)
+                                                    for d in grown]
+
+
+@pytest.mark.parametrize(
+    ("push", "cause"),
+    [
+        (lambda emu: emu.offset(0, 0.4), "joint_limit"),  # slider 1 at ~0.21 m → 0.61 > 0.57
+        (lambda emu: emu.offset(2, 0.5), "following_error"),  # wheel: |e| 0.5 > 0.2 rad
+        (lambda emu: emu.command("DISABLE PLC 1"), "heartbeat_echo"),  # echo stops
+    ],
+)
+def test_abort_causes_end_with_motors_killed(cfg, tmp_path, push, cause):
+    def at_second(emu, n):
+        if n == 1:
+            push(emu)
+
+    result, emu, log = _run(cfg, tmp_path, 3.0, at_second)
+    assert result.aborted and result.abort_cause == cause, result.stop_reason
+    assert result.exit_code == 1
+    assert result.stop_reason.startswith(f"abort: {cause}: ")
+    _assert_safe_end(result, emu, log)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_mid_run_stops_safely(cfg, tmp_path, sig):
+    def at_second(emu, n):
+        os.kill(os.getpid(), sig)
+
+    result, emu, log = _run(cfg, tmp_path, 3.0, at_second)
+    assert result.stop_reason == f"signal {sig.name}"
+    assert result.exit_code == 1 and not result.aborted
+    assert 1000 <= result.loop["cycles"] <= 1002
+    _assert_safe_end(result, emu, log)
+
+
+def test_initial_error_too_large_refuses_to_start(cfg, tmp_path):
+    q0, _, _ = trajectory_from_config(cfg).sample(0.0)
+    q0[0] += 0.03  # slider 1 starts 30 mm off (limit 20 mm)
+    emu = Emulator(cfg.machine, cfg.plant, realtime=False, q0=q0.tolist())
+    result = stepped_run(cfg, emulator=emu, duration=1.0, log_path=tmp_path / "r.mcap")
+    assert result.stop_reason.startswith("start-up check failed: left_slider_1: initial error")
+    assert result.exit_code == 1 and result.loop == {}
+    log = read_log(tmp_path / "r.mcap")
+    assert emu.snapshot()["all_killed"] and log.complete and log.cycles == 0
+
+
+def test_run_refuses_the_emulator(cfg, tmp_path):
+    emu = make_emulator(cfg)
+    with pytest.raises(TargetMismatch, match="EMULATED"):
+        stepped_run(cfg, emulator=emu, duration=1.0, log_path=tmp_path / "r.mcap",
+                    expect_emulator=False)
+    log = read_log(tmp_path / "r.mcap")
+    assert log.complete and log.stop_reason == "refused: wrong target"
+    assert emu.snapshot()["all_killed"]
+
+
+def test_without_download_the_watchdog_must_already_be_there(cfg, tmp_path):
+    no_download = override(cfg, "safety.download_watchdog", False)
+    emu = make_emulator(cfg)
+    result = stepped_run(no_download, emulator=emu, duration=0.5, log_path=tmp_path / "a.mcap")
+    assert result.stop_reason.startswith("start-up check failed: watchdog PLC 1 is not on")
+    assert emu.snapshot()["all_killed"]
+    # Once downloaded (here by a first run), a run without download uses it.
+    assert stepped_run(cfg, emulator=emu, duration=0.2, log_path=tmp_path / "b.mcap").completed
+    again = stepped_run(no_download, emulator=emu, duration=0.2, log_path=tmp_path / "c.mcap")
+    assert again.completed, again.stop_reason
+
+
+def test_logging_disabled_runs_without_a_log(cfg, tmp_path):
+    result = stepped_run(override(cfg, "logging.enabled", False), duration=0.3,
+                         log_path=tmp_path / "never.mcap")
+    assert result.completed and result.log is None
+    assert not (tmp_path / "never.mcap").exists()
