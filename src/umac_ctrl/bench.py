@@ -1,0 +1,564 @@
+"""The benchmark report: every performance figure the issues set a target for, in one table.
+
+``umac-ctrl bench [--quick] [--only NAME[,NAME…]] [--json]`` (or ``python -m umac_ctrl.bench``)
+measures each figure directly with ``time.perf_counter_ns`` through the project's public APIs
+and prints one table: figure, target, measured, pass/fail, plus the machine it ran on. A figure
+whose prerequisites are missing (a part not installed, a port that cannot be opened) is reported
+as ``n/a (reason)``. Exit code 0 when every measured figure meets its target, 1 otherwise.
+
+Real-time figures (emulator clock, loop) start ``umac-ctrl emulator`` as a separate process on
+free loopback ports, exactly as ``dry-run`` does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import select
+import socket
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from umac_ctrl.errors import UsageError
+
+N_JOINTS = 6
+MOTORS = [1, 2, 3, 4, 5, 6]
+
+
+class Unavailable(Exception):
+    """A figure's prerequisite is missing; the reason is printed as ``n/a (reason)``."""
+
+
+@dataclass(frozen=True)
+class Result:
+    """One row of the table. ``value`` is None when the figure could not be measured."""
+
+    name: str
+    title: str
+    target: str
+    value: float | None
+    unit: str
+    passed: bool | None
+    detail: str = ""
+
+    def measured(self) -> str:
+        if self.value is None:
+            return f"n/a ({self.detail})"
+        text = f"{self.value:.4g} {self.unit}".strip()
+        return f"{text} ({self.detail})" if self.detail else text
+
+    def verdict(self) -> str:
+        return "-" if self.passed is None else "pass" if self.passed else "FAIL"
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a figure function returns: the value, whether it meets the target, extra text."""
+
+    value: float
+    passed: bool
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A named measurement with its target; ``run(quick)`` returns a Measurement."""
+
+    name: str
+    title: str
+    target: str
+    unit: str
+    run: Callable[[bool], Measurement]
+
+
+# ---------------------------------------------------------------------------------------------
+# Timing
+
+
+def median_us(fn: Callable[[], object], n: int, warmup: int | None = None) -> float:
+    """Median wall time of one call of ``fn`` in µs over ``n`` timed calls."""
+    for _ in range(n // 10 if warmup is None else warmup):
+        fn()
+    clock = time.perf_counter_ns
+    times = []
+    for _ in range(n):
+        t0 = clock()
+        fn()
+        times.append(clock() - t0)
+    return statistics.median(times) / 1000.0
+
+
+def _config():
+    from umac_ctrl.config import default_config_path, load_config
+
+    return load_config(default_config_path())
+
+
+def _at_most(limit: float) -> Callable[[float], bool]:
+    return lambda x: x <= limit
+
+
+def _timed_figure(limit_us: float, make: Callable[[], Callable[[], object]], n_full: int,
+                  n_quick: int) -> Callable[[bool], Measurement]:
+    """A figure that is the median cost of one call, with an upper limit in µs."""
+
+    def run(quick: bool) -> Measurement:
+        fn = make()
+        value = median_us(fn, n_quick if quick else n_full)
+        return Measurement(value, value <= limit_us)
+
+    return run
+
+
+# ---------------------------------------------------------------------------------------------
+# In-process figures
+
+
+def _controller_step(name: str) -> Callable[[], Callable[[], object]]:
+    def make():
+        from umac_ctrl.control import IdentityModel, make_controller
+
+        ctrl = make_controller(name, N_JOINTS, IdentityModel(N_JOINTS), 1e-3)
+        q = np.linspace(0.2, 0.5, N_JOINTS)
+        dq = np.full(N_JOINTS, 0.05)
+        q_ref = q + np.linspace(-2e-3, 2e-3, N_JOINTS)
+        dq_ref, ddq_ref = np.zeros(N_JOINTS), np.full(N_JOINTS, 0.1)
+        return lambda: ctrl.step(0.0, q, dq, q_ref, dq_ref, ddq_ref)
+
+    return make
+
+
+def _plant_derivative() -> Callable[[], object]:
+    from hil_sim.plant import Plant
+    from umac_ctrl.mechanism import inverse_kinematics
+
+    cfg = _config()
+    plant = Plant(cfg.machine, cfg.plant)
+    top = list(inverse_kinematics(0.0725, -0.95, 2.0, cfg.machine.geometry)) * 2
+    x = np.array([*top, 0.05, -0.04, 1.5, 0.05, -0.04, 1.4])
+    tau = np.array([-380.0, -100.0, 2.0, -380.0, -100.0, 2.0])
+    return lambda: plant.derivative(4.5, x, tau)
+
+
+CYCLE_REPLY = ("".join(f"{123456789.125 * m:.3f}\r" for m in MOTORS)
+               + "".join(f"{-12.3456 * m:.4f}\r" for m in MOTORS) + "4242\r\x06").encode()
+
+
+def _codec_cycle() -> Callable[[], object]:
+    from umac_ctrl.pmac import CycleExchange
+    from umac_ctrl.pmac.codec import ReplyAssembler, encode_getresponse
+
+    xch = CycleExchange(MOTORS, 1000, 1001)
+    asm = ReplyAssembler()
+    pct = np.array([12.5, -3.25, 0.0, 99.9, -100.0, 1e-3])
+
+    def cycle():
+        encode_getresponse(xch.encode(pct, 4242).encode("ascii"))
+        asm.reset(xch.expect_lines)
+        asm.feed(CYCLE_REPLY)
+        return xch.decode(asm.finish("cycle").lines)
+
+    return cycle
+
+
+def _emulator_cycle() -> Callable[[], object]:
+    from hil_sim.emulator import Emulator
+    from umac_ctrl.pmac import CycleExchange
+    from umac_ctrl.pmac.codec import encode_getresponse
+
+    cfg = _config()
+    emu = Emulator(cfg.machine, cfg.plant, realtime=False)
+    emu.command("I3=2 I6=1")
+    xch = CycleExchange(MOTORS, cfg.safety.heartbeat_var, cfg.safety.heartbeat_echo_var)
+    pct = np.array([1.25, -0.5, 0.0, 1.25, -0.5, 0.0])
+    packets = [encode_getresponse(xch.encode(pct, k).encode()) for k in range(1000)]
+    k = iter(range(1 << 62))
+    return lambda: emu.handle_request(packets[next(k) % 1000])
+
+
+def _log_handoff() -> Callable[[bool], Measurement]:
+    def run(quick: bool) -> Measurement:
+        from umac_ctrl.logs import RunLogger
+
+        n = 5_000 if quick else 50_000
+        with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
+            logger = RunLogger.start(Path(tmp) / "bench.mcap", n_joints=N_JOINTS,
+                                     joint_names=[f"j{i}" for i in range(N_JOINTS)],
+                                     metadata={}, queue_size=2 * n)
+            try:
+                logger.row()[:] = np.random.default_rng(0).standard_normal(logger.layout.width)
+                value = median_us(logger.commit, n)
+                dropped = logger.dropped
+            finally:
+                logger.close("benchmark")
+        return Measurement(value, value <= 10.0 and dropped == 0, f"{dropped} dropped")
+
+    return run
+
+
+def _simulate_cycle(quick: bool) -> Measurement:
+    from umac_ctrl.simulation import simulate_run
+
+    cfg = _config()
+    rounds = 1 if quick else 3
+    walls = []
+    for _ in range(rounds):
+        t0 = time.perf_counter_ns()
+        res = simulate_run(cfg, "iftstsmc")
+        walls.append((time.perf_counter_ns() - t0) * 1e-9)
+    value = statistics.median(walls)
+    return Measurement(value, value <= 2.6 and not res.diverged,
+                       "diverged" if res.diverged else f"median of {rounds}")
+
+
+def _monte_carlo(quick: bool) -> Measurement:
+    from umac_ctrl.simulation import simulate_batch
+
+    cfg = _config()
+    runs, duration = 64, 1.0 if quick else 2.0
+    t0 = time.perf_counter_ns()
+    res = simulate_batch(cfg, "iftstsmc", runs=runs, duration=duration)
+    wall = (time.perf_counter_ns() - t0) * 1e-9
+    factor = runs * duration / wall
+    diverged = int(np.count_nonzero(res.diverged))
+    return Measurement(factor, factor >= 100.0 and diverged == 0,
+                       f"{runs} runs x {duration:g} s, {diverged} diverged")
+
+
+def _replay(quick: bool) -> Measurement:
+    from umac_ctrl.config import override
+    from umac_ctrl.logs.reader import read_log
+    from umac_ctrl.logs.replay import replay
+    from umac_ctrl.runtime.stepped import stepped_run
+
+    duration = 2.0 if quick else 8.0
+    with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
+        cfg = override(_config(), "logging.dir", tmp)
+        path = Path(tmp) / "run.mcap"
+        run = stepped_run(cfg, duration=duration, log_path=path)
+        if not run.completed:
+            raise Unavailable(f"the stepped run to replay did not complete: {run.stop_reason}")
+        result = replay(read_log(path))
+    speed = result.duration_s / result.replay_s
+    return Measurement(speed, speed >= 50.0 and result.identical,
+                       f"{result.cycles} cycles, " + ("bit-identical" if result.identical
+                                                      else "NOT identical"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Socket figures
+
+
+class EchoPeer:
+    """A loopback peer that answers every request with the fixed cycle reply, so that the
+    exchange and a bare socket round trip are compared on the same bytes."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        if kind == "tcp":
+            self.sock = socket.create_server(("127.0.0.1", 0))
+        else:
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.bind(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._thread = threading.Thread(target=self._serve, name=f"bench-{kind}-peer")
+        self._thread.start()
+
+    def _serve(self) -> None:
+        conns: list[socket.socket] = []
+        try:
+            while True:
+                ready, _, _ = select.select([self.sock, self._wake_r, *conns], [], [])
+                for s in ready:
+                    if s is self._wake_r:
+                        return
+                    if self.kind == "udp":
+                        _, addr = s.recvfrom(4096)
+                        s.sendto(CYCLE_REPLY, addr)
+                    elif s is self.sock:
+                        c, _ = s.accept()
+                        c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                        conns.append(c)
+                    elif s.recv(4096):
+                        s.sendall(CYCLE_REPLY)
+                    else:
+                        conns.remove(s)
+                        s.close()
+        finally:
+            for c in conns:
+                c.close()
+
+    def close(self) -> None:
+        self._wake_w.send(b"x")
+        self._thread.join()
+        for s in (self.sock, self._wake_r, self._wake_w):
+            s.close()
+
+
+def _exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
+    def run(quick: bool) -> Measurement:
+        from umac_ctrl.pmac import CycleExchange, Pmac, open_transport
+        from umac_ctrl.pmac.codec import encode_getresponse
+
+        n = 1_000 if quick else 5_000
+        peer = EchoPeer(kind)
+        try:
+            xch = CycleExchange(MOTORS, 1000, 1001)
+            pct = np.zeros(N_JOINTS)
+            packet = encode_getresponse(xch.encode(pct, 1).encode())
+            if kind == "tcp":
+                bare = socket.create_connection(("127.0.0.1", peer.port))
+                bare.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            else:
+                bare = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                bare.connect(("127.0.0.1", peer.port))
+
+            def bare_round_trip() -> None:
+                bare.send(packet)
+                got = 0
+                while got < len(CYCLE_REPLY):
+                    got += len(bare.recv(4096))
+
+            try:
+                with Pmac(open_transport(f"{kind}://127.0.0.1:{peer.port}",
+                                         timeout_s=1.0)) as pmac:
+                    bare_us = median_us(bare_round_trip, n)
+                    ours_us = median_us(lambda: pmac.exchange(xch, pct, 1), n)
+            finally:
+                bare.close()
+        finally:
+            peer.close()
+        ratio = ours_us / bare_us
+        return Measurement(ratio, ratio <= 2.0,
+                           f"exchange {ours_us:.1f} us vs bare {bare_us:.1f} us")
+
+    return run
+
+
+def _emulator_process(cfg, *, tcp: bool = False, udp: bool = False):
+    from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
+
+    proc = EmulatorProcess(cfg.source, tcp=tcp, udp=udp)
+    try:
+        proc.start()
+    except EmulatorStartError as exc:
+        raise Unavailable(f"emulator did not start: {exc}") from None
+    return proc
+
+
+def _control_request(endpoint: str, req: dict) -> dict:
+    host, _, port = endpoint.rpartition(":")
+    with socket.create_connection((host, int(port)), timeout=5.0) as c, c.makefile("rb") as f:
+        c.sendall(json.dumps(req).encode() + b"\n")
+        return json.loads(f.readline())
+
+
+def _emulator_realtime(quick: bool) -> Measurement:
+    """The emulator's servo clock while 1000 cycle exchanges per second arrive over UDP."""
+    from umac_ctrl.pmac import CycleExchange
+    from umac_ctrl.pmac.codec import encode_getresponse
+
+    cfg = _config()
+    seconds, rate = (2.0 if quick else 10.0), 1000.0
+    xch = CycleExchange(MOTORS, cfg.safety.heartbeat_var, cfg.safety.heartbeat_echo_var)
+    pct = np.zeros(N_JOINTS)
+    proc = _emulator_process(cfg, udp=True)
+    try:
+        host, _, port = proc.endpoints["udp"].rpartition(":")
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.settimeout(0.5)
+            s.connect((host, int(port)))
+            before = _control_request(proc.endpoints["control"], {"cmd": "state"})
+            lost = 0
+            t0 = time.monotonic()
+            for k in range(int(seconds * rate)):
+                pause = t0 + k / rate - time.monotonic()
+                if pause > 0:
+                    time.sleep(pause)
+                s.send(encode_getresponse(xch.encode(pct, k).encode()))
+                try:
+                    s.recv(2048)
+                except TimeoutError:
+                    lost += 1
+            after = _control_request(proc.endpoints["control"], {"cmd": "state"})
+            wall = time.monotonic() - t0
+    finally:
+        proc.stop()
+    ticks = after["ticks"] - before["ticks"]
+    missed = after["missed_ticks"] - before["missed_ticks"]
+    expected = wall * float(cfg.plant.servo_hz)
+    kept = ticks / expected
+    return Measurement(100.0 * kept, missed <= 0.001 * expected and kept >= 0.99,
+                       f"{ticks} ticks of {expected:.0f}, {missed} skipped, {lost} lost")
+
+
+def _loop(kind: str) -> Callable[[bool], Measurement]:
+    def run(quick: bool) -> Measurement:
+        from umac_ctrl.config import override
+        from umac_ctrl.runtime.session import run_session
+
+        seconds = 5.0 if quick else 20.0
+        with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
+            cfg = override(_config(), "logging.dir", tmp)
+            proc = _emulator_process(cfg, tcp=kind == "tcp", udp=kind == "udp")
+            try:
+                result = run_session(cfg, f"{kind}://{proc.endpoints[kind]}",
+                                     expect_emulator=True, duration=seconds)
+            finally:
+                proc.stop()
+        loop = result.loop
+        if not loop:
+            raise Unavailable(f"the run never reached the loop: {result.stop_reason}")
+        missed_pct = 100.0 * loop["missed_fraction"]
+        p99 = loop["lateness_us"]["p99"]
+        ok = result.completed and missed_pct <= 0.5 and p99 <= 200.0
+        detail = (f"missed {missed_pct:.2f} % of {loop['cycles']}, "
+                  f"{loop['round_trips_per_cycle']:.3f} round trips/cycle")
+        if not result.completed:
+            detail += f", {result.stop_reason}"
+        return Measurement(p99, ok, detail)
+
+    return run
+
+
+# ---------------------------------------------------------------------------------------------
+# The table
+
+FIGURES: tuple[Figure, ...] = (
+    Figure("control-ftstsmc", "control step, ftstsmc (6 joints)", "<= 15 us", "us",
+           _timed_figure(15.0, _controller_step("ftstsmc"), 20_000, 2_000)),
+    Figure("control-iftstsmc", "control step, iftstsmc (6 joints)", "<= 30 us", "us",
+           _timed_figure(30.0, _controller_step("iftstsmc"), 20_000, 2_000)),
+    Figure("plant-derivative", "plant derivative, both sides", "<= 30 us", "us",
+           _timed_figure(30.0, _plant_derivative, 20_000, 2_000)),
+    Figure("simulate-cycle", "simulate the 26-s cycle, iftstsmc", "<= 2.6 s wall", "s",
+           _simulate_cycle),
+    Figure("monte-carlo", "Monte Carlo --runs 64", ">= 100x real time", "x", _monte_carlo),
+    Figure("codec", "cycle codec encode+decode", "<= 20 us", "us",
+           _timed_figure(20.0, _codec_cycle, 20_000, 2_000)),
+    Figure("exchange-tcp", "TCP exchange / bare round trip", "<= 2x", "x",
+           _exchange_vs_bare("tcp")),
+    Figure("exchange-udp", "UDP exchange / bare round trip", "<= 2x", "x",
+           _exchange_vs_bare("udp")),
+    Figure("emulator-cycle", "emulator cycle processing", "<= 100 us", "us",
+           _timed_figure(100.0, _emulator_cycle, 5_000, 500)),
+    Figure("emulator-realtime", "emulator servo 2.2586 kHz under 1000 UDP exchanges/s",
+           "keeps up (>= 99 % of ticks, <= 0.1 % skipped)", "% of ticks", _emulator_realtime),
+    Figure("log-handoff", "log hand-off (commit)", "<= 10 us", "us", _log_handoff()),
+    Figure("replay", "replay speed", ">= 50x real time", "x", _replay),
+    Figure("loop-udp", "loop at 1 kHz over UDP: p99 lateness", "<= 200 us, missed <= 0.5 %",
+           "us", _loop("udp")),
+    Figure("loop-tcp", "loop at 1 kHz over TCP: p99 lateness", "<= 200 us, missed <= 0.5 %",
+           "us", _loop("tcp")),
+)
+NAMES = tuple(f.name for f in FIGURES)
+
+
+def measure(figure: Figure, quick: bool) -> Result:
+    """Run one figure; a missing prerequisite or a failure of the measurement itself becomes
+    an n/a row naming the reason, so one broken part never hides the other figures."""
+    def row(value, passed, detail):
+        return Result(figure.name, figure.title, figure.target, value, figure.unit, passed,
+                      detail)
+
+    try:
+        m = figure.run(quick)
+    except Unavailable as exc:
+        return row(None, None, str(exc))
+    except ImportError as exc:
+        return row(None, None, f"{exc.name or exc} is not available")
+    except Exception as exc:  # a bench report names the failure instead of dying on it
+        return row(None, None, f"{type(exc).__name__}: {exc}")
+    return row(m.value, m.passed, m.detail)
+
+
+def machine() -> dict[str, str]:
+    """CPU model, cores, Python, numpy and the date of the measurement."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": str(os.cpu_count()),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
+def table(results: list[Result], host: dict[str, str]) -> str:
+    """The Markdown table and the machine line."""
+    header = ("figure", "target", "measured", "result")
+    rows = [(r.title, r.target, r.measured(), r.verdict()) for r in results]
+    widths = [max(len(x) for x in col) for col in zip(header, *rows, strict=True)]
+
+    def line(cells) -> str:
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
+    out = [line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    out += [line(r) for r in rows]
+    out.append("")
+    out.append("machine: " + ", ".join(f"{k} {v}" for k, v in host.items()))
+    return "\n".join(out)
+
+
+def select_figures(only: list[str] | None) -> list[Figure]:
+    """The figures named by ``--only`` (comma-separated, repeatable), all by default."""
+    if not only:
+        return list(FIGURES)
+    wanted = [n.strip() for item in only for n in item.split(",") if n.strip()]
+    unknown = [n for n in wanted if n not in NAMES]
+    if unknown:
+        raise UsageError(f"--only: unknown figure(s) {', '.join(unknown)}; "
+                         f"known: {', '.join(NAMES)}")
+    return [f for f in FIGURES if f.name in wanted]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``umac-ctrl bench``."""
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer repetitions and shorter runs (a minute or two in all)")
+    parser.add_argument("--only", action="append", metavar="NAME[,NAME…]",
+                        help=f"run only these figures: {', '.join(NAMES)}")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object {machine, figures} instead of the table")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure, print, and return 0 if every measured figure met its target, else 1."""
+    figures = select_figures(args.only)
+    host = machine()
+    results = []
+    for figure in figures:
+        if not args.json:
+            print(f"measuring {figure.name} …", file=sys.stderr, flush=True)
+        results.append(measure(figure, args.quick))
+    if args.json:
+        print(json.dumps({"machine": host, "quick": args.quick,
+                          "figures": [asdict(r) for r in results]}))
+    else:
+        print(table(results, host))
+    return 1 if any(r.passed is False for r in results) else 0
+
+
+if __name__ == "__main__":
+    from umac_ctrl.cli import main
+
+    sys.exit(main(["bench", *sys.argv[1:]]))

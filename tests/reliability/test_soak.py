@@ -1,0 +1,105 @@
+"""Soak: a long `umac-ctrl dry-run` at 1 kHz (30 minutes by default; SOAK_SECONDS=N to change).
+
+Not in CI (@slow). The electro-coating cycle lasts 26 s and turns each wheel by 6π, so the
+soak runs a CSV trajectory that plays the cycle forwards and then backwards, over and over.
+Reported and asserted: missed cycles, the dry-run's resident memory after warm-up versus at
+the end, and the log's integrity (complete, every executed cycle present, no drops).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reliability_helpers import CLI, EMULATOR_CONFIG
+
+from umac_ctrl.config import load_config
+from umac_ctrl.logs.reader import read_log
+from umac_ctrl.trajectory import trajectory_from_config
+
+SECONDS = float(os.environ.get("SOAK_SECONDS", "1800"))
+CSV_HZ = 200.0  # the trajectory is a spline through these samples
+WARMUP_S = 10.0
+MAX_MISSED = 0.005  # the loop target (≤ 0.5 % missed at 1 kHz)
+MAX_RSS_GROWTH_MB = 20.0
+
+
+def back_and_forth_csv(path: Path, seconds: float) -> None:
+    """The 26-s cycle forwards, then time-reversed (wheels turn back), repeated."""
+    cycle = trajectory_from_config(load_config(EMULATOR_CONFIG))
+    period = cycle.duration
+    t = np.arange(0.0, seconds + 1.0, 1.0 / CSV_HZ)
+    phase = np.mod(t, 2 * period)
+    local = np.where(phase <= period, phase, 2 * period - phase)
+    q = np.array([cycle.sample(float(s))[0] for s in local])
+    np.savetxt(path, np.column_stack([t, q]), delimiter=",", fmt="%.9g",
+               header="t," + ",".join(f"q{i}" for i in range(q.shape[1])))
+
+
+def soak_config(tmp_path: Path, seconds: float) -> Path:
+    csv = tmp_path / "soak.csv"
+    back_and_forth_csv(csv, seconds)
+    text = EMULATOR_CONFIG.read_text()
+    text = text.replace("kind: electrocoating", "kind: csv", 1)
+    text = text.replace("csv_path: null", f"csv_path: {csv}", 1)
+    path = tmp_path / "soak.yaml"
+    path.write_text(text)
+    return path
+
+
+def rss_mb(pid: int) -> float:
+    status = Path(f"/proc/{pid}/status").read_text()
+    return int(re.search(r"VmRSS:\s+(\d+) kB", status).group(1)) / 1024.0
+
+
+@pytest.mark.slow
+def test_soak(tmp_path):
+    config = soak_config(tmp_path, SECONDS)
+    log = tmp_path / "soak.mcap"
+    proc = subprocess.Popen([*CLI, "dry-run", "--config", str(config), "--json", "--transport",
+                             "udp", "--duration", str(SECONDS), "--log", str(log)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL, cwd=tmp_path)
+    samples = []
+    try:
+        start = time.monotonic()
+        while proc.poll() is None:
+            elapsed = time.monotonic() - start
+            if elapsed >= WARMUP_S:
+                try:
+                    samples.append((elapsed, rss_mb(proc.pid)))
+                except (OSError, AttributeError):
+                    break  # exiting
+            time.sleep(1.0)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, (out, err)
+    result = json.loads(out)
+    loop = result["loop"]
+    served = loop["cycles"] + loop["missed"]
+    missed = loop["missed"] / served
+    growth = samples[-1][1] - samples[0][1]
+    print(f"\nsoak {SECONDS:g} s: {loop['cycles']} cycles, missed {loop['missed']} "
+          f"({100 * missed:.3f} %), lateness p99 {loop['lateness_us']['p99']:.0f} us max "
+          f"{loop['lateness_us']['max']:.0f} us, comm failures {loop['comm_failures']}; RSS "
+          f"{samples[0][1]:.1f} MB after warm-up -> {samples[-1][1]:.1f} MB at the end "
+          f"(max {max(s for _, s in samples):.1f} MB)")
+    assert result["stop_reason"] == "completed"
+    assert served == round(SECONDS * loop["rate_hz"])
+    assert missed <= MAX_MISSED
+    assert growth <= MAX_RSS_GROWTH_MB
+    run = read_log(log)
+    assert run.complete and run.stop_reason == "completed"
+    assert run.cycles == loop["cycles"]
+    cycles = run.state["cycle"]
+    assert (np.diff(cycles) > 0).all()  # in order, none twice
+    assert run.summary["drops"] == 0
