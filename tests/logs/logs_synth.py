@@ -75,9 +75,11 @@ def plant_step(k: int, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> None:
 
 
 def synthetic_run(path: Path, cycles: int, controller: str = "iftstsmc",
-                  summary: dict | None = None, **kwargs) -> CloseResult:
+                  summary: dict | None = None, skip_every: int = 0, **kwargs) -> CloseResult:
     """Log a closed-loop run of ``cycles`` cycles (as fast as possible) and close it with
-    its tracking metrics (windows: the CONTROL.md defaults) in the summary."""
+    its tracking metrics (windows: the CONTROL.md defaults) in the summary. With
+    ``skip_every`` = N, every N-th cycle is skipped as the scheduler skips a late deadline:
+    no row, no controller step."""
     ctrl = make_controller(controller, N, IdentityModel(N), DT)
     logger = start_logger(path, ctrl, **kwargs)
     q = reference(0.0)[0] + 0.01
@@ -86,6 +88,8 @@ def synthetic_run(path: Path, cycles: int, controller: str = "iftstsmc",
     try:
         for k in range(cycles):
             errors[k] = q - reference(k * DT)[0]
+            if skip_every and k % skip_every == skip_every - 1:
+                continue
             plant_step(k, q, dq, fill_and_commit(logger, k, ctrl, q, dq))
             if k % 1000 == 0:
                 logger.loop_stats({"cycles": k, "lateness_us": {"p50": 2.0, "max": float("inf")}})

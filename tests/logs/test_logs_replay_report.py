@@ -38,6 +38,16 @@ def test_replay_is_bit_identical(runs, capsys):
         assert [j["name"] for j in out["joints"]] == NAMES
 
 
+def test_replay_goes_on_past_cycles_the_scheduler_skipped(tmp_path, capsys):
+    # A late deadline is skipped, not caught up: the cycle index jumps, but no row was dropped
+    # and the controller was stepped once per logged row, so replay must cover every row.
+    path = tmp_path / "skips.mcap"
+    assert synthetic_run(path, CYCLES, skip_every=50, queue_size=CYCLES + 10).complete
+    assert cli_main(["replay", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["identical"] and out["cycles"] == CYCLES - CYCLES // 50
+
+
 def test_replay_finds_the_first_cycle_of_an_altered_gain(runs, tmp_path, capsys):
     gains = tmp_path / "gains.yaml"
     gains.write_text("iftstsmc: {k3: 56.7}\n")  # logged 56.69

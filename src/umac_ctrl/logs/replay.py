@@ -132,7 +132,12 @@ def replay(log: RunLog, controller: str | None = None,
     ctrl, counterfactual = build_controller(log, controller, gains_file)
     st, lp = log.state, log.loop
     cycles = st["cycle"]
-    gaps = np.flatnonzero(cycles != cycles[0] + np.arange(len(cycles))) if len(cycles) else []
+    # The cycle index also jumps where the scheduler skipped a late deadline; the controller
+    # was stepped once per logged row there, so only rows the logger dropped break the chain.
+    # Where the drop count is unknown (a repaired log), every jump is taken as a drop.
+    drops = (log.summary or {}).get("drops")
+    gaps = (np.flatnonzero(cycles != cycles[0] + np.arange(len(cycles)))
+            if len(cycles) and drops != 0 else [])
     end = int(gaps[0]) if len(gaps) else len(cycles)
     gap_at = int(cycles[0] + end) if len(gaps) else None
     stepped = (lp["comm_fail"][:end] == 0) & ~np.isnan(log.control["u_raw"][:end]).all(axis=1)
