@@ -5,6 +5,8 @@ clock, the network servers and in-process callers may share it. Two clocks:
 
 - stepped (``realtime=False``): nothing happens between calls; ``advance(seconds)`` or
   ``advance_ticks(n)`` runs servo ticks back to back — deterministic for a given seed.
+  ``advance`` carries the fraction of a tick it could not run to the next call, so the
+  ticks follow the total time advanced (1000 steps of 1 ms run one second's ticks).
 - real time (``start()``/``stop()``): a servo thread follows the wall clock with absolute
   deadlines. When it is late it runs up to ``MAX_CATCHUP`` ticks at once; ticks beyond that
   are skipped and counted in ``missed_ticks``. A tick that raises is counted in
@@ -87,6 +89,8 @@ class Emulator:
         self.missed_ticks = 0
         self.late_wakeups = 0
         self.servo_errors = 0
+        # Ticks owed to (> 0) or run ahead of (< 0) the time advance() was given, |x| <= 0.5.
+        self._tick_carry = 0.0
         self._default_session = EthernetSession(self.core)
         self._serial = SerialSession(self.core)
         self._thread: threading.Thread | None = None
@@ -137,9 +141,17 @@ class Emulator:
         return self.core.state.ticks / self.core.servo_hz
 
     def advance(self, seconds: float) -> int:
-        """Stepped mode: run the servo ticks that fit in ``seconds``; returns how many."""
-        n = round(seconds * self.core.servo_hz)
+        """Stepped mode: run the servo ticks due in the next ``seconds``; returns how many.
+
+        Each call runs the nearest whole number of ticks to the time owed, which includes the
+        remainder of earlier calls, so the total stays within half a tick of the total time.
+        """
+        if not seconds >= 0:
+            raise ValueError(f"cannot step backwards (or by {seconds!r} s)")
+        due = seconds * self.core.servo_hz + self._tick_carry
+        n = round(due)
         self.advance_ticks(n)
+        self._tick_carry = due - n
         return n
 
     def advance_ticks(self, n: int) -> None:

@@ -155,7 +155,9 @@ def _flush(s: EthernetSession, rtype: int, value: int, index: int, length: int,
 
 def _getmem(s: EthernetSession, rtype: int, value: int, index: int, length: int,
             data: bytes) -> bytes:  # fmt: skip
-    if length > MAX_REPLY_PACKET:
+    # wLength is 1..1400 (PMAC.md): 0 is a bad argument like any other, not an empty reply,
+    # which a UDP host would wait for in vain.
+    if not 0 < length <= MAX_REPLY_PACKET:
         return ERR_UNKNOWN
     try:
         return s.core.dpram.read(value, length)

@@ -175,6 +175,7 @@ def test_two_clients_at_once_keep_their_own_addressing(served):
         bytes([0x40, 0xB4]),  # a truncated header (UDP)
         bytes([0x40, 0xBF, 0, 0, 0, 0, 0, 50]) + b"short",  # data shorter than wLength (UDP)
         bytes([0xC0, GETMEM, 0xFF, 0xFF, 0, 0, 0, 8]),  # outside the DPRAM block
+        bytes([0xC0, GETMEM, 0, 100, 0, 0, 0, 0]),  # GETMEM of no bytes
     ],
 )
 def test_malformed_packets_get_an_error_and_the_server_lives(served, udp, junk):

@@ -1,6 +1,6 @@
 """The watchdog PLC of firmware_programs/watchdog.pmc, downloaded unchanged over TCP, in
 stepped time: a live heartbeat keeps the motors enabled; a stopped one kills them all within
-the timeout + 10 ms of emulator time."""
+the timeout + 10 ms of emulator time, and keeps them killed until the host re-arms it."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def armed(emu, served):
         s.sendall(packet(WRITEBUFFER, data))
         assert recv_until(s, lambda d: len(d) >= 4) == b"\x00\x00\x00\x00"
     assert emu.command("I5=2 #1J/#2J/#3J/#4J/#5J/#6J/ ENABLE PLC 1") == b"\x06"
-    assert emu.command("LIST PLC 1").count(b"\r") == 19  # the body between OPEN and CLOSE
+    assert emu.command("LIST PLC 1").count(b"\r") == 21  # the body between OPEN and CLOSE
     return emu
 
 
@@ -64,6 +64,19 @@ def test_heartbeat_stopped_kills_all_motors_within_timeout(armed):
     assert TIMEOUT_MS - 2.0 <= elapsed_ms <= TIMEOUT_MS + 10.0
     assert all(armed.motor(n)["killed"] for n in range(1, 9))
     assert armed.get_var("P", TRIPPED) == 1
+
+
+def test_a_tripped_watchdog_kills_again_what_a_host_reenables(armed):
+    k = beat(armed, 0.1)
+    armed.advance(0.2)
+    assert wired_modes(armed) == {"killed"}
+    # A host that comes back writes outputs (and the heartbeat) as if nothing had happened.
+    assert armed.command(f"#1O10#2O-10#3J/ P{HEARTBEAT}={k}") == b"\x06"
+    assert armed.motor(1)["mode"] == "open_loop" and armed.motor(3)["mode"] == "closed_loop"
+    armed.advance_ticks(1)  # one servo tick = one scan of the background PLC
+    assert wired_modes(armed) == {"killed"}
+    assert armed.get_var("P", TRIPPED) == 1
+    assert armed.get_var("P", ECHO) < k  # the echo stays stopped: the host sees the trip
 
 
 def test_watchdog_does_not_run_without_background_plcs(armed):

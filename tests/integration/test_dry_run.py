@@ -56,6 +56,18 @@ def test_dry_run_over_the_pty_serial_link_at_a_lower_rate(tmp_path):
     _check_completed(res, log, 600)
 
 
+def test_emulator_args_reach_the_emulator(tmp_path):
+    # A 3-ms command latency: every reply comes after the next 1-ms deadline.
+    proc = umac_ctrl("dry-run", "--duration", "0.5", "--transport", "udp", "--json",
+                     "--log", str(tmp_path / "r.mcap"), "--emulator-arg=--latency-us=3000",
+                     cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    loop = json_result(proc)["loop"]
+    # Each exchange takes at least 3 ms: at most a third of the 500 cycles can run.
+    assert loop["cycles"] <= 500 // 3 + 1
+    assert loop["cycles"] + loop["missed"] == 500
+
+
 def test_human_output_and_default_log_location(tmp_path):
     proc = umac_ctrl("dry-run", "--duration", "1", "--transport", "udp", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -123,6 +135,7 @@ def test_a_signal_stops_the_run_and_closes_the_log(tmp_path, sig):
         (["--config", "missing.yaml"], "missing.yaml"),
         (["--duration", "-1"], "--duration"),
         (["--config", "umac.yaml"], "transport.target is 'umac'"),
+        (["--emulator-arg=--udp=127.0.0.1:9"], "--emulator-arg: --udp is set by dry-run"),
     ],
 )
 def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, words):

@@ -28,14 +28,30 @@ class MiniPmac:
         self.open: tuple[str, int] | None = None
         self.lines_seen: list[str] = []
         self.lock = threading.RLock()
+        self.m_defs: dict[int, str] = {}
+        self.killed: set[int] = set()
+        self.stale = False  # answer each line with the previous line's reply
+        self.duplicate = False  # send the previous line's reply again just before each reply
+        self._last_reply = ACK
 
     def position(self, m: int) -> str:
         return f"{1000 * m + 0.5:.1f}"
 
     def line(self, text: str) -> bytes:
-        """The full reply to one command line."""
+        """The full reply to one command line (or, with ``stale``, to the one before)."""
         with self.lock:
             self.lines_seen.append(text)
+            reply = self._reply(text)
+            if self.stale:
+                reply, self._last_reply = self._last_reply, reply
+            elif self.duplicate:
+                reply, self._last_reply = self._last_reply + reply, reply
+            else:
+                self._last_reply = reply
+            return reply
+
+    def _reply(self, text: str) -> bytes:
+        with self.lock:
             m = re.fullmatch(r"LIST\s+(PROG|PLC)\s+(\d+)", text)
             if m:
                 return self.listing(m.group(1), int(m.group(2)))
@@ -71,6 +87,16 @@ class MiniPmac:
 
     def _out(self, m, motor, out):
         self.outputs[motor] = float(m.group(1))
+        self.killed.discard(motor)  # as on a Turbo PMAC, #nO re-enables a killed motor
+
+    def _define_m(self, m, motor, out):
+        self.m_defs[int(m.group(1))] = m.group(2).upper()
+
+    def _get_m(self, m, motor, out):
+        # Mn39 defined as in mvars.pmc reads motor n's amplifier-enabled bit; others read 0.
+        n = int(m.group(1))
+        amp = f"X:${0x80 * (n // 100) + 0x30:06X},19,1"
+        out.append("1" if self.m_defs.get(n) == amp and n // 100 not in self.killed else "0")
 
     def _pos(self, m, motor, out):
         out.append(self.position(motor))
@@ -91,6 +117,8 @@ class MiniPmac:
     _rules: typing.ClassVar = [
         (r"(VER|CID|TYPE)", _ident),
         (r"#(\d+)", _motor),
+        (r"M(\d+)->(\S+)", _define_m),
+        (r"M(\d+)", _get_m),
         (r"O([+-]?[\d.]+)", _out),
         (r"P(\d+)=([+-]?[\d.]+)", _set),
         (r"P(\d+)", _get),
@@ -260,7 +288,8 @@ class UdpPeer(_Server):
 
 class PtyPeer(_Server):
     """The master side of a pseudo-terminal: CR-terminated lines and bare control characters,
-    answered with MiniPmac; the client opens ``path``."""
+    answered with MiniPmac; the client opens ``path``. ``late`` > 0: the next replies are
+    written only after ``late_s`` (the peer reads nothing meanwhile, like a busy controller)."""
 
     def __init__(self, pmac: MiniPmac) -> None:
         super().__init__()
@@ -269,6 +298,7 @@ class PtyPeer(_Server):
         self.path = os.ttyname(self.slave)
         self.received = b""
         self.silent = 0
+        self.late, self.late_s = 0, 0.0
 
     def _serve(self) -> None:
         buf = b""
@@ -292,8 +322,11 @@ class PtyPeer(_Server):
                     reply, buf = self.pmac.line(buf[:cr].decode()), buf[cr + 1:]
                 if self.silent > 0:
                     self.silent -= 1
-                else:
-                    os.write(self.master, reply)
+                    continue
+                if self.late > 0:
+                    self.late -= 1
+                    time.sleep(self.late_s)
+                os.write(self.master, reply)
 
     def close(self) -> None:
         super().close()

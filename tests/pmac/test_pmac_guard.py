@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from umac_ctrl.pmac import CycleExchange, GuardError, PmacProtocolError, commands, guard
 from umac_ctrl.pmac.commands import Command
-from umac_ctrl.pmac.exchange import max_serial_rate_hz, serial_cycle_bytes
+from umac_ctrl.pmac.exchange import MAX_HEARTBEAT, max_serial_rate_hz, serial_cycle_bytes
 from umac_ctrl.pmac.grammar import CommandSyntaxError, parse
 
+FIRMWARE = Path(__file__).resolve().parents[2] / "firmware_programs"
 REFUSED = ["1.0\r$$$***", "$$$", "$$$***", "$ $ $", "SAVE", "save", "S A V E", "#1K;",
            "PASSWORD=x", "DELETE GATHER", "P1=1\nP2=2", "#1K\x0b", "\x1b[A", "P1=nan", "P1=inf",
            "P1=1e5", "hello", "#1O", "P" * 1500, "", "   ", "P1=é", "LIST FOO 1", "^Q",
@@ -87,10 +89,59 @@ def test_builders():
 def test_cycle_line_and_parse():
     xch = CycleExchange([1, 2], 1000, 1001)
     assert xch.encode(np.array([1.25, -100.0]), 9) == \
-        "#1O1.2500#2O-100.0000 P1000=9 #1P#2P #1V#2V P1001"
-    r = xch.decode(["10.5", "-20", "0.25", "-1e-3", "9"])
+        "M139 M239 #1O1.2500#2O-100.0000 P1000=9 #1P#2P #1V#2V P1001 P1000"
+    assert xch.expect_lines == 8
+    r = xch.decode(["1", "0", "10.5", "-20", "0.25", "-1e-3", "8", "9"], 9)
     assert r.pos_counts.tolist() == [10.5, -20.0] and r.vel_counts.tolist() == [0.25, -0.001]
-    assert r.echo == 9
+    assert r.amp_enabled.dtype == bool and r.amp_enabled.tolist() == [True, False]
+    assert r.echo == 8
+
+
+def test_setup_commands_define_the_amplifier_bits_as_mvars_pmc_does():
+    xch = CycleExchange([1, 2, 3, 4, 5, 6], 1000, 1001)
+    texts = [c.text for c in xch.setup_commands()]
+    assert texts[0] == "M139->X:$0000B0,19,1" and texts[1] == "M239->X:$000130,19,1"
+    mvars = (FIRMWARE / "mvars.pmc").read_text().splitlines()
+    assert texts == [ln for ln in mvars if ln[:1] == "M" and ln.split("->")[0].endswith("39")]
+    assert all(c.expect_lines == 0 for c in xch.setup_commands())
+
+
+GOOD = ["1", "1", "10.5", "-20", "0.25", "-1e-3", "8", "9"]
+
+
+@pytest.mark.parametrize("lines", [
+    ["1", "1", "1", "2", "3", "4", "5"],  # a line short
+    ["1", "1", "1", "nan", "3", "4", "5", "9"],
+    ["1", "1", "1", "2", "3", "4", "5.5", "9"],  # a fractional echo
+    ["1", "1", "1e999", "2", "3", "4", "5", "9"],
+    ["1", "1", "1", "2", "3", "4", "0x5", "9"],
+    ["1", "1", "9" * 400, "2", "3", "4", "5", "9"],  # a mantissa float() turns into inf
+    ["1", "1", "1", "2", "3", "4", "9" * 400, "9"],  # the same as the echo
+    ["1", "1", "1", "2", "3", "4", "5", "9" * 400],  # and as the read-back
+    ["1", "2", "1", "2", "3", "4", "5", "9"],  # an amplifier bit that is not a bit
+    ["-1", "1", "1", "2", "3", "4", "5", "9"],
+    ["0.5", "1", "1", "2", "3", "4", "5", "9"],
+])
+def test_cycle_refuses_bad_replies(lines):
+    xch = CycleExchange([1, 2], 1000, 1001)
+    xch.decode(GOOD, 9)
+    with pytest.raises(PmacProtocolError):
+        xch.decode(lines, 9)
+    r = xch.reading  # a refused reply leaves the last good reading as it was
+    assert r.pos_counts.tolist() == [10.5, -20.0] and r.amp_enabled.all() and r.echo == 8
+
+
+@pytest.mark.timeout(10)
+def test_long_digit_runs_do_not_make_the_reply_regex_backtrack():
+    # With an ambiguous NUMBER pattern this takes longer than the age of the universe.
+    with pytest.raises(PmacProtocolError, match="not a number"):
+        CycleExchange([1, 2, 3, 4, 5, 6], 1000, 1001).decode(["9" * 100] * 19 + ["x"], 9)
+
+
+@pytest.mark.parametrize("readback", ["8", "10", "9.5", "0"])
+def test_cycle_refuses_a_stale_reply(readback):
+    with pytest.raises(PmacProtocolError, match="stale reply"):
+        CycleExchange([1, 2], 1000, 1001).decode([*GOOD[:-1], readback], 9)
 
 
 @pytest.mark.parametrize("pct", [[np.nan, 0.0], [np.inf, 0.0], [100.5, 0.0], [0.0]])
@@ -105,16 +156,10 @@ def test_cycle_refuses_bad_heartbeat(hb):
         CycleExchange([1, 2], 1000, 1001).encode(np.zeros(2), hb)
 
 
-@pytest.mark.parametrize("lines", [["1", "2", "3", "4"], ["1", "nan", "3", "4", "5"],
-                                   ["1", "2", "3", "4", "5.5"], ["1e999", "2", "3", "4", "5"],
-                                   ["1", "2", "3", "4", "0x5"]])
-def test_cycle_refuses_bad_replies(lines):
-    with pytest.raises(PmacProtocolError):
-        CycleExchange([1, 2], 1000, 1001).decode(lines)
-
-
 def test_serial_budget_formula():
     xch = CycleExchange([1, 2, 3, 4, 5, 6], 1000, 1001)
     n = serial_cycle_bytes(xch)
-    assert n == xch.request_bytes() + 1 + 6 * 15 + 6 * 11 + 12 + 1
+    assert n == xch.request_bytes() + 1 + 6 * 2 + 6 * 15 + 6 * 11 + 2 * 12 + 1
+    assert xch.request_bytes() == len(xch.encode(np.full(6, -100.0), MAX_HEARTBEAT))
+    assert n == 364  # the README figure: at most 10.5 cycles/s at 38400 baud, 31.6 at 115200
     assert max_serial_rate_hz(n, 38400) == pytest.approx(38400 / (10 * n))

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+import tty
 
 import numpy as np
 import pytest
@@ -47,17 +50,59 @@ def test_identify_and_variables(pmac, mini):
     assert pmac.command(commands.positions([1, 2])) == "1000.5\n2000.5"
 
 
-def test_exchange_is_one_round_trip(pmac, mini):
+def _armed(pmac: Pmac) -> CycleExchange:
     xch = CycleExchange(MOTORS, 1000, 1001)
+    for cmd in xch.setup_commands():
+        pmac.command(cmd)
+    return xch
+
+
+def test_exchange_is_one_round_trip(pmac, mini):
+    xch = _armed(pmac)
     mini.p[1001] = 41
-    before = pmac.transport.counters.requests
+    c = pmac.transport.counters
+    before = (c.requests, c.exchanges)
     r = pmac.exchange(xch, np.array([1.0, -2.0, 3.5, 0.0, 100.0, -100.0]), 42)
-    assert pmac.transport.counters.requests == before + 1
+    assert (c.requests, c.exchanges) == (before[0] + 1, before[1] + 1)
     assert r.pos_counts.tolist() == [1000.5 * 1 + 0, 2000.5, 3000.5, 4000.5, 5000.5, 6000.5]
     assert r.vel_counts.tolist() == [-0.25 * m for m in MOTORS]
+    assert r.amp_enabled.tolist() == [True] * 6
     assert r.echo == 41 and mini.p[1000] == 42
     assert mini.outputs == {1: 1.0, 2: -2.0, 3: 3.5, 4: 0.0, 5: 100.0, 6: -100.0}
     assert r is xch.reading  # filled in place
+
+
+def test_a_controller_side_kill_is_seen_although_the_line_re_enables(pmac, mini):
+    xch = _armed(pmac)
+    pmac.exchange(xch, np.zeros(6), 1)
+    mini.killed.add(3)  # e.g. the watchdog PLC's CMD^K between two cycles
+    r = pmac.exchange(xch, np.zeros(6), 2)
+    assert r.amp_enabled.tolist() == [True, True, False, True, True, True]
+    assert not mini.killed  # this very line's #3O re-enabled it: read before, or never seen
+
+
+def test_a_stale_reply_is_never_taken_for_the_current_one(pmac, mini):
+    xch = _armed(pmac)
+    pmac.exchange(xch, np.zeros(6), 1)
+    mini.stale = True  # from now on every reply is the previous line's
+    with pytest.raises(PmacCommError):  # skipped, and this cycle's own never comes in time
+        pmac.exchange(xch, np.zeros(6), 2)
+    assert pmac.transport.counters.stale_replies >= 1
+    assert xch.reading.echo == 0 and xch.reading.amp_enabled.all()  # cycle 1's reading kept
+
+
+def test_a_late_duplicate_of_the_last_reply_is_skipped(pmac, mini):
+    xch = _armed(pmac)
+    pmac.exchange(xch, np.zeros(6), 1)
+    mini.duplicate = True  # cycle 1's reply arrives again, just before cycle 2's
+    pmac.exchange(xch, np.zeros(6), 2)  # decode checked cycle 2's heartbeat read-back
+    assert pmac.transport.counters.stale_replies == 1
+    assert pmac.transport.counters.errors == 0
+
+
+def test_exchange_without_setup_reads_every_amplifier_as_killed(pmac):
+    r = pmac.exchange(CycleExchange(MOTORS, 1000, 1001), np.zeros(6), 1)
+    assert not r.amp_enabled.any()
 
 
 def test_err_reply(pmac):
@@ -112,8 +157,7 @@ def test_tcp_split_reads(eth, mini):
     server = TcpPeer(eth, chunk=3).start()
     try:
         with Pmac(open_transport(f"tcp://127.0.0.1:{server.port}", timeout_s=1.0)) as p:
-            xch = CycleExchange(MOTORS, 1000, 1001)
-            r = p.exchange(xch, np.zeros(6), 7)
+            r = p.exchange(CycleExchange(MOTORS, 1000, 1001), np.zeros(6), 7)
             assert r.pos_counts[5] == 6000.5
     finally:
         server.close()
@@ -128,6 +172,8 @@ def test_tcp_timeout_then_reconnect_and_flush(tcp_peer, eth):
         assert t.counters.timeouts == 1 and t.counters.retries == 0  # TCP never retries
         assert p.get_var("P", 1) == 0.0
         assert tcp_peer.connections == 2
+        # Two rounds asked for; the recovery FLUSH is on the wire but counted apart.
+        assert (t.counters.exchanges, t.counters.resyncs, t.counters.requests) == (2, 1, 3)
         assert 0xB3 in [pkt[1] for pkt in eth.packets]  # FLUSH after the reconnect
 
 
@@ -166,6 +212,57 @@ def test_serial_bytes_on_the_wire(pty_peer):
         p.kill_all()
         time.sleep(0.05)
     assert pty_peer.received.startswith(b"P7\r\x0b")
+
+
+def test_serial_late_reply_is_never_taken_for_the_next_one(pty_peer, mini):
+    mini.p[1], mini.p[2] = 111.0, 222.0
+    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.1)
+    with Pmac(t) as p:
+        pty_peer.late, pty_peer.late_s = 1, 0.15  # "111" comes 50 ms after the timeout
+        with pytest.raises(PmacTimeout):
+            p.get_var("P", 1)
+        assert p.get_var("P", 2) == 222.0
+        assert t.counters.discarded_bytes >= len(b"111\r\x06")
+        assert (t.counters.exchanges, t.counters.resyncs) == (2, 1)
+
+
+def test_serial_line_that_never_goes_quiet_fails_the_resync(pty_peer):
+    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.05)
+    stop = threading.Event()
+
+    def chatter() -> None:  # a controller stuck printing
+        while not stop.is_set():
+            os.write(pty_peer.master, b"x")
+            time.sleep(0.005)
+
+    with Pmac(t) as p:
+        pty_peer.silent = 1
+        talker = threading.Thread(target=chatter)
+        talker.start()
+        try:
+            with pytest.raises(PmacCommError):
+                p.get_var("P", 1)
+        finally:
+            stop.set()
+            talker.join()
+        assert t.counters.resyncs == 1 and t.counters.errors == 2  # the request, the resync
+
+
+def test_serial_port_errors_are_comm_errors():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        t = open_transport(f"serial://{os.ttyname(slave)}", timeout_s=0.1)
+        with Pmac(t) as p:
+            os.close(master)  # the far end hangs up: EIO on every use of the port
+            master = -1
+            for _ in range(2):  # the request, and again after the failed resync
+                with pytest.raises(PmacCommError):
+                    p.get_var("P", 1)
+    finally:
+        os.close(slave)
+        if master >= 0:
+            os.close(master)
 
 
 def test_serial_timeout_resyncs_with_cancel(pty_peer):

@@ -18,7 +18,9 @@ from umac_ctrl.pmac.udp import UdpTransport
 from umac_ctrl.pmac.wire import HEADER, HEADER_SIZE, Request
 
 MOTORS = [1, 2, 3, 4, 5, 6]
-EXPECT = 2 * len(MOTORS) + 1
+N = len(MOTORS)
+EXPECT = 3 * N + 2  # amplifier bits, positions, velocities, echo, heartbeat read-back
+HB = 7  # the heartbeat every decode here is for
 FAST = settings(max_examples=300, deadline=None)
 SLOW = settings(max_examples=20_000, deadline=None)
 
@@ -37,6 +39,11 @@ def valid_reply(values: list[str]) -> bytes:
     return ("\r".join(values) + "\r").encode() + b"\x06"
 
 
+def cycle_values(motor_values: list[str], echo: str) -> list[str]:
+    """A cycle reply's lines: amplifiers on, 2n motor values, the echo, the read-back."""
+    return ["1"] * N + motor_values + [echo, str(HB)]
+
+
 def _chunks(data: bytes, cuts: list[int]) -> list[bytes]:
     points = sorted({c % (len(data) + 1) for c in cuts})
     out, start = [], 0
@@ -49,7 +56,7 @@ def _chunks(data: bytes, cuts: list[int]) -> list[bytes]:
 def assert_reading_finite(xch: CycleExchange) -> None:
     r = xch.reading
     assert np.isfinite(r.pos_counts).all() and np.isfinite(r.vel_counts).all()
-    assert isinstance(r.echo, int)
+    assert r.amp_enabled.dtype == bool and isinstance(r.echo, int)
 
 
 def decode_path(data: bytes, cuts: list[int], framing: Framing, expect: int | None) -> None:
@@ -66,7 +73,7 @@ def decode_path(data: bytes, cuts: list[int], framing: Framing, expect: int | No
         reply = asm.finish("fuzz")
         for line in reply.lines:
             assert isinstance(line, str) and "\r" not in line
-        xch.decode(reply.lines)
+        xch.decode(reply.lines, HB)
     except PmacCommError:
         return
     assert_reading_finite(xch)
@@ -88,31 +95,35 @@ def test_arbitrary_reply_bytes_raise_only_typed_errors_long(data, cuts, i3, i6, 
 
 
 # A cycle reply whose values are anything a broken or hostile peer could print.
-near_valid_lines = st.lists(number_text, min_size=EXPECT, max_size=EXPECT)
+# Amplifier bits and the read-back are mostly valid, so that the values behind them are reached.
+near_valid_lines = st.tuples(
+    st.lists(st.sampled_from(["0", "1"]) | number_text, min_size=N, max_size=N),
+    st.lists(number_text, min_size=2 * N + 1, max_size=2 * N + 1),
+    st.just(str(HB)) | number_text,
+).map(lambda t: [*t[0], *t[1], t[2]])
 
 # The reading is filled in place: a value the parser let through would be in these arrays.
 KNOWN_BAD = [
-    ["9" * 400] + ["0"] * (EXPECT - 1),  # a long mantissa: float() gives inf
-    ["0"] * (EXPECT - 1) + ["9" * 400],  # the same as the heartbeat echo: OverflowError
+    cycle_values(["9" * 400] + ["0"] * (2 * N - 1), "0"),  # a long mantissa: float() gives inf
+    cycle_values(["0"] * (2 * N), "9" * 400),  # the same as the heartbeat echo: OverflowError
+    [*cycle_values(["0"] * (2 * N), "0")[:-1], "9" * 400],  # and as the read-back
 ]
 
 
 def decode_lines(lines: list[str]) -> None:
     xch = CycleExchange(MOTORS, 1000, 1001)
     try:
-        xch.decode(lines)
+        xch.decode(lines, HB)
     except PmacCommError:
         return
     assert_reading_finite(xch)
 
 
-@pytest.mark.xfail(strict=True, reason="CycleExchange.decode turns a mantissa of 309+ digits "
-                   "into inf (and OverflowError for the echo): NUMBER bounds only the exponent; "
-                   "fix requested from the protocol engineer")
 @FAST
 @given(near_valid_lines)
 @example(KNOWN_BAD[0])
 @example(KNOWN_BAD[1])
+@example(KNOWN_BAD[2])
 def test_cycle_values_are_finite_or_refused(lines):
     decode_lines(lines)
 
@@ -125,10 +136,10 @@ def test_cycle_values_of_ordinary_length_are_finite_or_refused_long(lines):
 
 
 @FAST
-@given(st.lists(st.floats(-1e12, 1e12), min_size=EXPECT - 1, max_size=EXPECT - 1),
+@given(st.lists(st.floats(-1e12, 1e12), min_size=2 * N, max_size=2 * N),
        st.integers(0, 1 << 35), st.integers(0, 5_000), st.integers(0, 7))
 def test_one_flipped_bit_in_a_valid_reply_is_typed_or_finite(values, echo, where, bit):
-    data = bytearray(valid_reply([f"{v:.3f}" for v in values] + [str(echo)]))
+    data = bytearray(valid_reply(cycle_values([f"{v:.3f}" for v in values], str(echo))))
     data[where % len(data)] ^= 1 << bit
     decode_path(bytes(data), [], Framing(), EXPECT)
 
@@ -204,7 +215,7 @@ def exchange_once(udp: UdpTransport, peer: FuzzPeer, chunks: list[bytes]) -> Non
     peer.load(chunks)
     xch = CycleExchange(MOTORS, 1000, 1001)
     try:
-        Pmac(udp).exchange(xch, np.zeros(len(MOTORS)), 7)
+        Pmac(udp).exchange(xch, np.zeros(N), HB)
     except PmacCommError:
         return
     assert_reading_finite(xch)
@@ -216,17 +227,19 @@ def test_udp_exchange_with_arbitrary_replies_raises_only_typed_errors(udp, peer,
     exchange_once(udp, peer, chunks)
 
 
-@pytest.mark.xfail(strict=True, reason="same defect as test_cycle_values_are_finite_or_refused, "
-                   "end to end: a 1400-byte first packet completed by GETBUFFER")
 def test_a_long_mantissa_over_udp_never_reaches_the_reading(udp, peer):
-    exchange_once(udp, peer, [b"1" * 1400, b"\r" + b"0\r" * (EXPECT - 1) + b"\x06"])
+    amps = b"1\r" * N
+    exchange_once(udp, peer, [amps + b"1" * (1400 - len(amps)),
+                              b"\r" + b"0\r" * (EXPECT - N - 2) + b"%d\r\x06" % HB])
 
 
 def test_udp_transport_still_works_after_fuzzing(udp, peer):
-    exchange_once(udp, peer, [valid_reply(["1.5"] * (EXPECT - 1) + ["7"])])
-    peer.load([valid_reply(["1.5"] * (EXPECT - 1) + ["7"])])
+    good = valid_reply(cycle_values(["1.5"] * (2 * N), "7"))
+    exchange_once(udp, peer, [good])
+    peer.load([good])
     xch = CycleExchange(MOTORS, 1000, 1001)
     from umac_ctrl.pmac import Pmac
 
-    reading = Pmac(udp).exchange(xch, np.zeros(len(MOTORS)), 7)
+    reading = Pmac(udp).exchange(xch, np.zeros(N), HB)
     assert reading.pos_counts.tolist() == [1.5] * 6 and reading.echo == 7
+    assert reading.amp_enabled.all()

@@ -1,5 +1,5 @@
 """Host loss: the loop process SIGKILLed mid-move; the emulator's watchdog PLC must kill the
-motors on its own within safety.watchdog_timeout_ms.
+motors on its own within safety.watchdog_timeout_ms, and keep them killed.
 
 The latency is bracketed in emulator time (servo ticks / servo clock) by the last snapshot
 before the kill and the first snapshot showing every motor killed, and asserted against the
@@ -70,6 +70,10 @@ def one_trial(emulator: EmulatorProcess, ctl: Control, tmp_path, k: int) -> Tria
             last_alive = now
             assert time.monotonic() - wall0 < 5.0, "the watchdog never killed the motors"
         wall = time.monotonic() - wall0
+        # Tripped, the watchdog kills on every scan: an output written now does not stick.
+        assert "ERR" not in ctl.command("#1O10#2J/")
+        time.sleep(0.02)
+        assert ctl.state()["all_killed"], "the tripped watchdog let a motor be re-enabled"
     finally:
         if child.poll() is None:
             child.kill()

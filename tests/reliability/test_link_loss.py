@@ -48,8 +48,6 @@ def test_udp_peer_gone():
         _exchange(f"udp://127.0.0.1:{port}")
 
 
-@pytest.mark.xfail(strict=True, raises=OSError, reason="serial_link._recv_raw catches only "
-                   "SerialException: EIO from in_waiting on a hung-up pty escapes as OSError")
 def test_serial_line_hung_up_after_the_request():
     master, slave = os.openpty()
     tty.setraw(slave)

@@ -16,6 +16,7 @@ import pytest
 from hil_sim.emulator import Emulator
 from umac_ctrl.config import default_config_path, load_config, override
 from umac_ctrl.logs.reader import read_log
+from umac_ctrl.pmac import codec
 from umac_ctrl.runtime import service as service_module
 from umac_ctrl.runtime.service import TargetMismatch
 from umac_ctrl.runtime.stepped import make_emulator, stepped_run
@@ -128,6 +129,90 @@ def test_abort_causes_end_with_motors_killed(cfg, tmp_path, push, cause):
     assert result.exit_code == 1
     assert result.stop_reason.startswith(f"abort: {cause}: ")
     _assert_safe_end(result, emu, log)
+
+
+def _plc_kill(emu):
+    for line in ("OPEN PLC 9 CLEAR", "CMD^K", "DISABLE PLC 9", "CLOSE", "ENABLE PLC 9"):
+        assert emu.command(line) == b"\x06", line
+
+
+@pytest.mark.parametrize(
+    "kill",
+    [
+        _plc_kill,  # a PLC's CMD^K, once
+        lambda emu: emu.serial_feed(b"\x0b"),  # ^K typed at a terminal on the serial port
+        lambda emu: emu.set_var("P", 1003, 1),  # the watchdog's trip latched (P1003)
+    ],
+    ids=["plc", "terminal", "watchdog"],
+)
+def test_a_kill_by_the_controller_aborts_the_run(cfg, tmp_path, kill):
+    def at_second(emu, n):
+        if n == 1:
+            kill(emu)
+
+    result, emu, log = _run(cfg, tmp_path, 3.0, at_second)
+    assert result.abort_cause == "motors_killed", result.stop_reason
+    assert result.stop_reason.startswith(
+        "abort: motors_killed: motor #1 (left_slider_1) killed by the controller")
+    assert result.exit_code == 1
+    # The kill lands in the servo ticks after cycle 1000; the next cycle line reads it.
+    assert result.loop["cycles"] <= 1002
+    _assert_safe_end(result, emu, log)
+
+
+class LossyLink:
+    """The emulator behind a link that loses replies: every reply while ``lose_all`` is set,
+    and the reply to the first ``lose_kills`` ^K requests."""
+
+    KILL_ALL = codec.encode_ctrl_response(0x0B)
+
+    def __init__(self, emu, lose_kills: int = 0) -> None:
+        self.emu = emu
+        self.lose_all = False
+        self.lose_kills = lose_kills
+        self.kills_sent = 0
+
+    def handle_request(self, packet: bytes) -> bytes:
+        reply = self.emu.handle_request(packet)  # the controller executes it either way
+        if packet == self.KILL_ALL:
+            self.kills_sent += 1
+            if self.kills_sent <= self.lose_kills:
+                return b""
+        return b"" if self.lose_all else reply
+
+    def advance(self, seconds: float) -> int:
+        return self.emu.advance(seconds)
+
+
+def test_a_lost_kill_reply_is_retried(cfg, tmp_path):
+    link = LossyLink(make_emulator(cfg), lose_kills=1)
+    result = stepped_run(cfg, emulator=link, duration=0.3, log_path=tmp_path / "r.mcap")
+    assert result.stop_reason == "completed"
+    assert link.kills_sent == 2
+    assert link.emu.snapshot()["all_killed"]
+
+
+def test_a_dead_link_ends_with_bounded_kill_attempts(cfg, tmp_path):
+    link = LossyLink(make_emulator(cfg))
+
+    def on_stats(snap):
+        link.lose_all = True
+
+    result = stepped_run(cfg, emulator=link, duration=3.0, log_path=tmp_path / "r.mcap",
+                         on_stats=on_stats)
+    assert result.abort_cause == "comm_failures"
+    assert result.stop_reason.endswith(
+        "; kill failed: ^K, #1K, #2K, #3K, #4K, #5K, #6K not acknowledged after 3 attempts "
+        "(last: PmacTimeout: the in-process peer sent no reply), relying on the watchdog PLC")
+    assert link.kills_sent == service_module.KILL_ATTEMPTS
+    assert link.emu.snapshot()["all_killed"]  # the requests themselves got through
+
+
+def test_emulator_time_follows_many_short_steps(cfg):
+    emu = make_emulator(cfg)
+    steps = [emu.advance(1e-3) for _ in range(1000)]
+    assert set(steps) == {2, 3}  # 2.2586 ticks a step, the fraction carried over
+    assert emu.ticks == round(emu.servo_hz)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

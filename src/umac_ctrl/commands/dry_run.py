@@ -2,6 +2,8 @@
 
 The emulator runs in its own process on free loopback ports; the loop talks to it over TCP,
 UDP or its pseudo-terminal exactly as it would to the UMAC, in real time at loop.rate_hz.
+``--emulator-arg ARG`` (repeatable) passes ARG to that emulator, e.g. its fault options
+(``--emulator-arg=--drop=0.05``, ``--emulator-arg=--latency-us=800``) from the first request on.
 Exit codes: 0 the run completed, 1 it failed, was aborted or interrupted (SIGINT and SIGTERM
 both give 1; the stop reason says which), 2 bad usage or config.
 """
@@ -18,12 +20,25 @@ from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_
 from umac_ctrl.runtime.session import run_session
 
 SCHEMES = ("tcp", "udp", "serial")
+# Options dry-run sets itself: passing them through would cut it off from its emulator.
+WIRED_OPTIONS = ("--tcp", "--udp", "--pty", "--ready-file", "--config")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, default_config=True)
     parser.add_argument("--transport", choices=SCHEMES,
                         help="link to the emulator (default: the scheme of transport.url)")
+    parser.add_argument("--emulator-arg", action="append", default=[], metavar="ARG",
+                        help="pass ARG to the emulator, e.g. a fault option: "
+                             "--emulator-arg=--drop=0.05 (repeatable)")
+
+
+def emulator_args(args: list[str]) -> tuple[str, ...]:
+    """The pass-through arguments, refusing the options dry-run sets itself."""
+    for arg in args:
+        if arg.split("=", 1)[0] in WIRED_OPTIONS:
+            raise UsageError(f"--emulator-arg: {arg.split('=', 1)[0]} is set by dry-run itself")
+    return tuple(args)
 
 
 def emulator_url(scheme: str, endpoints: dict[str, str], config_url: str) -> str:
@@ -43,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if scheme not in SCHEMES:
         raise UsageError(f"--transport: dry-run needs tcp, udp or serial, got {scheme!r}")
     emulator = EmulatorProcess(cfg.source, tcp=scheme == "tcp", udp=scheme == "udp",
-                               pty=scheme == "serial")
+                               pty=scheme == "serial", extra_args=emulator_args(args.emulator_arg))
     try:
         endpoints = emulator.start()
     except EmulatorStartError as exc:

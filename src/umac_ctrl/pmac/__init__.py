@@ -6,7 +6,8 @@ The public surface used by the rest of umac_ctrl::
     pmac = Pmac(t)
     pmac.identify(); pmac.command(commands.positions([1, 2]))
     xch = CycleExchange(motors, heartbeat_var, echo_var)
-    reading = pmac.exchange(xch, outputs_pct, k)
+    for cmd in xch.setup_commands(): pmac.command(cmd)   # once, before the first cycle
+    reading = pmac.exchange(xch, outputs_pct, k)         # .amp_enabled False: killed
 """
 
 from umac_ctrl.pmac import commands

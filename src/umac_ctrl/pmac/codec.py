@@ -405,7 +405,10 @@ class FixedReply:
 # ---------------------------------------------------------------------------------------------
 # Numbers
 
-NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]{1,2})?")
+# Unambiguous on purpose: in "[0-9]+\.?[0-9]*" a run of digits splits in n ways, and a regex
+# over a whole cycle reply then backtracks through the product of them (exponential time for
+# a reply of long digit runs with one bad value at the end).
+NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,2})?")
 _HEX = re.compile(r"\$?[0-9A-Fa-f]{1,16}")
 
 

@@ -126,11 +126,13 @@ class Pmac:
         self.query(commands.abort_all())
 
     def exchange(self, xch: CycleExchange, outputs_pct: np.ndarray, heartbeat: int) -> CycleReading:
-        """The cycle: write outputs and heartbeat, read positions, velocities and the echo —
-        exactly one request and one reply; never re-sent (it writes)."""
+        """The cycle: read the amplifier bits, write outputs and heartbeat, read positions,
+        velocities, the echo and the heartbeat back — exactly one request and one reply; never
+        re-sent (it writes). A late duplicate of an earlier cycle's reply is skipped; a reply
+        that is still not this cycle's raises PmacProtocolError ("stale reply")."""
         line = xch.encode(outputs_pct, heartbeat)
-        reply = self.transport.query(line, expect_lines=xch.expect_lines)
-        return xch.decode(reply.lines)
+        reply = self.transport.query(line, expect_lines=xch.expect_lines, accept=xch.is_current)
+        return xch.decode(reply.lines, heartbeat)
 
     # -- programs ------------------------------------------------------------------------------
     def list_program(self, kind: str, n: int) -> list[str]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from umac_ctrl.pmac import codec
@@ -24,14 +25,21 @@ _READREADY_POLL_S = 0.0005
 
 @dataclass(slots=True)
 class Counters:
-    """Per-transport statistics: requests sent (every packet or line on the wire), timeouts,
-    retries of idempotent reads, errors (any PmacCommError), stale bytes discarded."""
+    """Per-transport statistics: ``exchanges`` (request/reply rounds callers asked for, one
+    per query, control, write_buffer or flush attempt, retries included: one per control
+    cycle), ``requests`` (every packet or line on the wire, also READREADY/GETBUFFER
+    continuations and recovery flushes), ``resyncs`` (recoveries after a failure), timeouts,
+    retries of idempotent reads, errors (any PmacCommError), stale bytes discarded, and
+    ``stale_replies``: complete replies a caller rejected as an earlier request's (skipped)."""
 
+    exchanges: int = 0
     requests: int = 0
+    resyncs: int = 0
     timeouts: int = 0
     retries: int = 0
     errors: int = 0
     discarded_bytes: int = 0
+    stale_replies: int = 0
 
 
 class Transport(ABC):
@@ -74,13 +82,19 @@ class Transport(ABC):
         self._assembler = ReplyAssembler(value)
 
     # -- public requests ------------------------------------------------------------------
-    def query(self, line: str, *, expect_lines: int | None = None,
-              idempotent: bool = False) -> Reply:
-        """Send one command line (no CR) and return its reply; raises PmacCommError subclasses."""
+    def query(self, line: str, *, expect_lines: int | None = None, idempotent: bool = False,
+              accept: Callable[[list[str]], bool] | None = None) -> Reply:
+        """Send one command line (no CR) and return its reply; raises PmacCommError subclasses.
+
+        ``accept`` tells this request's reply from a late duplicate of an earlier one (the
+        cycle's heartbeat read-back): a complete reply it rejects is dropped and reading goes
+        on until the request's deadline.
+        """
         data = line.encode("ascii")
         if len(data) > MAX_REQUEST_DATA:
             raise ValueError(f"command line is {len(data)} bytes, at most {MAX_REQUEST_DATA}")
-        return self._run(lambda: self._line_request(data, line, expect_lines), idempotent)
+        return self._run(lambda: self._line_request(data, line, expect_lines, accept),
+                         idempotent)
 
     def control(self, char: int, *, expect_lines: int | None = None,
                 idempotent: bool = False) -> Reply:
@@ -118,6 +132,7 @@ class Transport(ABC):
             raise PmacCommError("transport is closed")
         tries = 1 + (self.retries if idempotent and self.retry_reads else 0)
         for n in range(tries):
+            self.counters.exchanges += 1
             try:
                 return attempt()
             except PmacCommError as exc:
@@ -135,6 +150,7 @@ class Transport(ABC):
         raise AssertionError("unreachable")
 
     def _recover(self) -> None:
+        self.counters.resyncs += 1
         try:
             self._resync()
         except PmacCommError:
@@ -148,11 +164,16 @@ class Transport(ABC):
         self._discard_stale()
         self.counters.requests += 1
         self._send_raw(packet, deadline)
+        self._receive(collector, deadline)
+
+    def _receive(self, collector: Collector, deadline: float, pending: bytes = b"") -> None:
+        """Read until ``collector`` completes or its packet ends; ``pending`` is fed first."""
         if collector.complete:
             return
         got = 0
         while True:
-            chunk = self._recv_raw(deadline)
+            chunk = pending or self._recv_raw(deadline)
+            pending = b""
             got += len(chunk)
             if collector.feed(chunk):
                 if collector.leftover:
@@ -162,14 +183,27 @@ class Transport(ABC):
             if self.datagram or (self.packet_size and got >= self.packet_size):
                 return  # the packet ended unterminated
 
+    def _skip_stale(self, asm: ReplyAssembler, expect_lines: int | None,
+                    deadline: float) -> None:
+        """The caller rejected a complete reply as an earlier request's late duplicate: drop it
+        and read on for this request's own, which may already sit in what followed it."""
+        self.counters.stale_replies += 1
+        pending = asm.leftover
+        # The stale reply is dropped; what followed it, which _receive counted as dropped, is
+        # read again as the start of this request's reply.
+        self.counters.discarded_bytes += asm.received - 2 * len(pending)
+        asm.reset(expect_lines)
+        self._receive(asm, deadline, pending)
+
     def _discard_stale(self) -> None:
         n = self._discard_input()
         self.counters.discarded_bytes += n
 
     # -- per protocol family ----------------------------------------------------------------
     @abstractmethod
-    def _line_request(self, data: bytes, line: str, expect_lines: int | None) -> Reply:
-        """Send a command line, return its parsed reply."""
+    def _line_request(self, data: bytes, line: str, expect_lines: int | None,
+                      accept: Callable[[list[str]], bool] | None) -> Reply:
+        """Send a command line, return its parsed reply (the first one ``accept`` takes)."""
 
     @abstractmethod
     def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
@@ -211,21 +245,27 @@ class EthernetTransport(Transport):
     can_write_buffer = True
     packet_size = MAX_REPLY_PACKET
 
-    def _line_request(self, data: bytes, line: str, expect_lines: int | None) -> Reply:
-        return self._text_request(codec.encode_getresponse(data), line, expect_lines)
+    def _line_request(self, data: bytes, line: str, expect_lines: int | None,
+                      accept: Callable[[list[str]], bool] | None) -> Reply:
+        return self._text_request(codec.encode_getresponse(data), line, expect_lines, accept)
 
     def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
         return self._text_request(codec.encode_ctrl_response(char), name, expect_lines)
 
-    def _text_request(self, packet: bytes, command: str, expect_lines: int | None) -> Reply:
+    def _text_request(self, packet: bytes, command: str, expect_lines: int | None,
+                      accept: Callable[[list[str]], bool] | None = None) -> Reply:
         asm = self._assembler
         asm.reset(expect_lines)
         deadline = self._deadline()
         self._exchange(packet, asm, deadline)
-        while not asm.complete:
-            # The packet ended unterminated: the rest waits in the controller.
-            self._fetch_more(asm, deadline)
-        return asm.finish(command)
+        while True:
+            while not asm.complete:
+                # The packet ended unterminated: the rest waits in the controller.
+                self._fetch_more(asm, deadline)
+            reply = asm.finish(command)
+            if accept is None or accept(reply.lines):
+                return reply
+            self._skip_stale(asm, expect_lines, deadline)
 
     def _fetch_more(self, asm: ReplyAssembler, deadline: float) -> None:
         ready = FixedReply(2)

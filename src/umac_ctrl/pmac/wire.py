@@ -88,6 +88,13 @@ PLC_DISABLED_BIT = 22
 # Coordinate system n's status block starts at X:$002040 + $100*(n-1); bit 0 of the first
 # word of the `&n??` reply is "program running" [unconfirmed].
 CS_STATUS_RUNNING_BIT = 0
+# Motor n's register block starts at $80*n; its first status word is X:$80*n + $30
+# (X:$0000B0 for motor 1), bit 19 "amplifier enabled", read through Mn39 as in
+# firmware_programs/mvars.pmc [unconfirmed: Turbo Software Reference's suggested M-variables].
+MOTOR_BLOCK = 0x80
+MOTOR_STATUS1_REG = 0x30
+AMP_ENABLED_BIT = 19
+AMP_ENABLED_MVAR = 39  # motor n's M-variable is 100*n + 39
 
 # Servo clock (PMAC.md): I10 = 8388608 / servo-kHz.
 DEFAULT_SERVO_HZ = 2258.6

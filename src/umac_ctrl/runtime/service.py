@@ -12,12 +12,17 @@ Holding rather than zeroing is deliberate: the sliders carry the load against gr
 zero output for a few milliseconds would let them drop. After ``safety.max_comm_failures``
 consecutive failures the supervisor aborts, and the PMAC's watchdog PLC kills the motors by
 itself if even the kill command cannot get through.
+
+Each cycle line reads the amplifier-enabled bits before it writes the outputs: a motor the
+controller killed on its own (a PLC's CMD^K, a terminal's ^K, the watchdog) ends the run at
+once, so the loop never keeps re-enabling it with ``#nO``.
 """
 
 from __future__ import annotations
 
 import math
 import re
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +48,12 @@ EMULATED_MARK = "EMULATED"
 STATUS_AMP_ENABLED = 1 << 19
 STATUS_OPEN_LOOP = 1 << 18
 NO_BUFFER_ERROR = 15  # ERR015: not pointing to a valid program buffer
+# The stop path's kills (^K, then #nK per motor) are safe to repeat: each is sent up to
+# KILL_ATTEMPTS times until acknowledged, with replies awaited at most KILL_TIMEOUT_S each,
+# and no new attempt starts after KILL_BUDGET_S — a dead link must not hold up the stop.
+KILL_ATTEMPTS = 3
+KILL_TIMEOUT_S = 0.05
+KILL_BUDGET_S = 1.0
 _VERSION = re.compile(r"\d+\.\d+")
 
 
@@ -168,11 +179,16 @@ class ControlService:
     def arm(self) -> None:
         """connected → armed: pose safe, motors closed loop at zero output, watchdog running.
 
-        The watchdog PLC is enabled last: from then on the heartbeat must advance within
-        safety.watchdog_timeout_ms, so everything slow (buffers, gc.collect of the real-time
-        set-up, the checks) happens before it.
+        The watchdog PLC is disabled first — one that tripped in an earlier run kills the
+        motors on every scan until re-armed — and enabled last: from then on the heartbeat must
+        advance within safety.watchdog_timeout_ms, so everything slow (buffers, gc.collect of
+        the real-time set-up, the checks) happens before it.
         """
         self._check_pose()
+        safety = self.cfg.safety
+        self.pmac.command(commands.disable_plc(safety.watchdog_plc))
+        for cmd in self.exchange.setup_commands():
+            self.pmac.command(cmd)
         self.cycle = ControlCycle(
             self.controller, self.trajectory, self.supervisor,
             np.array([j.counts_per_unit for j in self.cfg.machine.joints]),
@@ -182,7 +198,6 @@ class ControlService:
         for motor in self.motors:
             self.pmac.command(commands.enable(motor))
         self._check_motors_closed_loop()
-        safety = self.cfg.safety
         # Both to −1, so that the first heartbeat (0) is a change the PLC sees and an echo from
         # an earlier run can never pass for a fresh one (Supervisor.check_echo).
         self.pmac.set_var("P", safety.heartbeat_var, -1)
@@ -254,7 +269,8 @@ class ControlService:
         dt = sched.period_ns * 1e-9
         n_cycles = round(self.duration / dt)
         stats_every = max(1, round(1.0 / dt))
-        requests0 = transport.counters.requests
+        motors = self.motors
+        exchanges0 = transport.counters.exchanges
         next_stats = stats_every
         sched.start()
         stats.started_ns = sched.t0_ns
@@ -283,7 +299,8 @@ class ControlService:
                 sup.comm_ok()
                 cyc.measure(reading.pos_counts, reading.vel_counts)
                 cyc.reference(t)
-                abort = sup.check_echo(k, reading.echo) or cyc.control(t)
+                abort = (sup.check_amps(reading.amp_enabled, motors)
+                         or sup.check_echo(k, reading.echo) or cyc.control(t))
                 if abort is None:
                     j = self._n_hist
                     self._t_hist[j] = t
@@ -315,13 +332,13 @@ class ControlService:
             if k >= next_stats:
                 # Once a second, even when the cycle of the full second itself was skipped.
                 next_stats = k - k % stats_every + stats_every
-                stats.round_trips = transport.counters.requests - requests0
+                stats.round_trips = transport.counters.exchanges - exchanges0
                 snap = stats.snapshot()
                 if logger is not None:
                     logger.loop_stats(snap)
                 if self.on_stats is not None:
                     self.on_stats(snap)
-        stats.round_trips = transport.counters.requests - requests0
+        stats.round_trips = transport.counters.exchanges - exchanges0
         return abort
 
     # ------------------------------------------------------------------ helpers
@@ -336,20 +353,51 @@ class ControlService:
         accepted = self.lifecycle.state is not State.DISCONNECTED
         self.lifecycle.advance(State.STOPPING)
         self._rt.restore()
-        try:
-            if accepted:
-                self.pmac.kill_all()
-                for motor in self.motors:
-                    self.pmac.command(commands.kill(motor))
-        except PmacCommError as exc:
-            # The watchdog PLC kills the motors on its own once the heartbeat stops.
-            reason = f"{reason}; kill command failed ({type(exc).__name__}: {exc}), " \
-                     "relying on the watchdog PLC"
+        if accepted:
+            reason += self._kill_motors()
         self._event(4 if reason != "completed" else 2, f"stopped: {reason}")
         if self.logger is not None:
             self.logger.close(reason, summary)
         self.lifecycle.advance(State.STOPPED)
         return reason
+
+    def _kill_motors(self) -> str:
+        """^K, then #nK for every motor, each retried until acknowledged (bounded by
+        KILL_ATTEMPTS, KILL_TIMEOUT_S and KILL_BUDGET_S).
+
+        Returns what to add to the stop reason: "" when every kill was acknowledged, else which
+        were not and whether the acknowledged ones still killed every motor.
+        """
+        kill_all = commands.kill_all()
+        pending = [kill_all] + [commands.kill(m) for m in self.motors]
+        last: PmacCommError | None = None
+        transport = self.pmac.transport
+        timeout_s = transport.timeout_s
+        transport.timeout_s = min(timeout_s, KILL_TIMEOUT_S)
+        deadline = time.monotonic() + KILL_BUDGET_S
+        try:
+            for _ in range(KILL_ATTEMPTS):
+                failed = []
+                for cmd in pending:
+                    try:
+                        if time.monotonic() > deadline:
+                            raise PmacCommError(f"out of the {KILL_BUDGET_S:g}-s kill budget")
+                        self.pmac.query(cmd)
+                    except PmacCommError as exc:
+                        last = exc
+                        failed.append(cmd)
+                pending = failed
+                if not pending:
+                    return ""
+        finally:
+            transport.timeout_s = timeout_s
+        unacked = (f"{', '.join(c.text for c in pending)} not acknowledged after "
+                   f"{KILL_ATTEMPTS} attempts (last: {type(last).__name__}: {last})")
+        if pending == [kill_all] or kill_all not in pending:
+            # Every motor's own #nK got through, or ^K did.
+            return f"; {unacked}, the other kills were"
+        # The watchdog PLC kills the motors on its own once the heartbeat stops.
+        return f"; kill failed: {unacked}, relying on the watchdog PLC"
 
     def _set_framing(self) -> None:
         """I3 = 2, I6 = 1, the reply format the client assumes (PMAC.md), as hosts do first.

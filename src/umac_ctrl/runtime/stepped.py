@@ -29,26 +29,6 @@ def make_emulator(cfg):
                     q0=q0.tolist(), dq0=dq_ref.tolist())
 
 
-class EmulatorTicker:
-    """Advances a stepped emulator to the servo tick that a virtual time has reached.
-
-    Ticks are counted from the total elapsed time (floor(t · servo_hz)), not per advance, so
-    the fractional tick of each 1-ms step carries over instead of being rounded away.
-    """
-
-    def __init__(self, emulator) -> None:
-        self.emulator = emulator
-        self.elapsed_ns = 0
-        self.ticks = 0
-
-    def __call__(self, delta_ns: int) -> None:
-        self.elapsed_ns += delta_ns
-        due = int(self.elapsed_ns * self.emulator.servo_hz // 1_000_000_000)
-        if due > self.ticks:
-            self.emulator.advance_ticks(due - self.ticks)
-            self.ticks = due
-
-
 def stepped_run(cfg, *, emulator=None, duration: float | None = None,
                 log_path: Path | None = None, expect_emulator: bool = True,
                 on_stats: Callable[[dict], None] | None = None) -> RunResult:
@@ -57,7 +37,8 @@ def stepped_run(cfg, *, emulator=None, duration: float | None = None,
     ``on_stats`` is called once a (virtual) second from inside the loop, as in a real run.
     """
     emu = emulator if emulator is not None else make_emulator(cfg)
-    clock = VirtualClock(on_advance=EmulatorTicker(emu))
+    # The emulator carries the fraction of a servo tick from one move of the clock to the next.
+    clock = VirtualClock(on_advance=lambda delta_ns: emu.advance(delta_ns * 1e-9))
     return run_session(cfg, "sim://", expect_emulator=expect_emulator, clock=clock,
                        duration=duration, log_path=log_path, sim_peer=emu, realtime=False,
                        on_stats=on_stats)

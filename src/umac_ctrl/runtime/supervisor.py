@@ -6,6 +6,7 @@ abort builds its reason string, which names the joint and the values.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -21,6 +22,7 @@ class AbortCause(StrEnum):
     NON_FINITE_OUTPUT = "non_finite_output"
     COMM_FAILURES = "comm_failures"
     HEARTBEAT_ECHO = "heartbeat_echo"
+    MOTORS_KILLED = "motors_killed"
 
 
 @dataclass(frozen=True)
@@ -136,6 +138,16 @@ class Supervisor:
             f"{self.consecutive_comm_failures} consecutive failed exchanges, last: "
             f"{type(error).__name__}: {error}",
         )
+
+    def check_amps(self, enabled: np.ndarray, motors: Sequence[int]) -> Abort | None:
+        """Every amplifier still enabled: a disabled one was killed by the controller (a PLC's
+        CMD^K, a terminal's ^K, the watchdog), and the host must not drive it back on."""
+        if enabled.all():
+            return None
+        i = int(np.argmin(enabled))
+        return Abort(AbortCause.MOTORS_KILLED,
+                     f"motor #{motors[i]} ({self.names[i]}) killed by the controller "
+                     "(amplifier disabled)")
 
     def check_echo(self, heartbeat: int, echo: int) -> Abort | None:
         """The watchdog PLC's echo of the heartbeat must trail it by at most the allowed lag.
