@@ -151,8 +151,13 @@ def _plant_derivative() -> Callable[[], object]:
     return lambda: plant.derivative(4.5, x, tau)
 
 
-CYCLE_REPLY = ("".join(f"{123456789.125 * m:.3f}\r" for m in MOTORS)
-               + "".join(f"{-12.3456 * m:.4f}\r" for m in MOTORS) + "4242\r\x06").encode()
+# The reply to one cycle line (CycleExchange): amplifier bits, positions, velocities, the
+# heartbeat echo and the heartbeat read back, which must equal the line's own.
+CYCLE_HEARTBEAT = 4242
+CYCLE_REPLY = ("1\r" * len(MOTORS)
+               + "".join(f"{123456789.125 * m:.3f}\r" for m in MOTORS)
+               + "".join(f"{-12.3456 * m:.4f}\r" for m in MOTORS)
+               + f"{CYCLE_HEARTBEAT}\r{CYCLE_HEARTBEAT}\r\x06").encode()
 
 
 def _codec_cycle() -> Callable[[], object]:
@@ -164,10 +169,10 @@ def _codec_cycle() -> Callable[[], object]:
     pct = np.array([12.5, -3.25, 0.0, 99.9, -100.0, 1e-3])
 
     def cycle():
-        encode_getresponse(xch.encode(pct, 4242).encode("ascii"))
+        encode_getresponse(xch.encode(pct, CYCLE_HEARTBEAT).encode("ascii"))
         asm.reset(xch.expect_lines)
         asm.feed(CYCLE_REPLY)
-        return xch.decode(asm.finish("cycle").lines)
+        return xch.decode(asm.finish("cycle").lines, CYCLE_HEARTBEAT)
 
     return cycle
 
@@ -317,7 +322,7 @@ def _exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
         try:
             xch = CycleExchange(MOTORS, 1000, 1001)
             pct = np.zeros(N_JOINTS)
-            packet = encode_getresponse(xch.encode(pct, 1).encode())
+            packet = encode_getresponse(xch.encode(pct, CYCLE_HEARTBEAT).encode())
             if kind == "tcp":
                 bare = socket.create_connection(("127.0.0.1", peer.port))
                 bare.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -335,7 +340,7 @@ def _exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
                 with Pmac(open_transport(f"{kind}://127.0.0.1:{peer.port}",
                                          timeout_s=1.0)) as pmac:
                     bare_us = median_us(bare_round_trip, n)
-                    ours_us = median_us(lambda: pmac.exchange(xch, pct, 1), n)
+                    ours_us = median_us(lambda: pmac.exchange(xch, pct, CYCLE_HEARTBEAT), n)
             finally:
                 bare.close()
         finally:
