@@ -89,7 +89,10 @@ def to_json(result: RunResult, cfg) -> dict:
 
 
 def _fmt(x) -> str:
-    return "-" if x is None else f"{x:.4g}" if isinstance(x, float) else str(x)
+    # A metric with no data (MASSE of a run shorter than t_ss) is NaN or None: show "-".
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
 def table(result: RunResult, cfg) -> str:
