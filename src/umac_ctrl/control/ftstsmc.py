@@ -50,9 +50,5 @@ class Ftstsmc(TwistingController):
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
-        t = self.terms
-        t.s[:] = s_k
-        t.a_eq[:] = a_k
-        t.w[:] = self._w
-        self._w = w_next
+        self._advance(s_k, a_k, w_next)
         return v

@@ -86,13 +86,9 @@ class Iftstsmc(TwistingController):
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
             coef.append(rate * (s * abs(s)) if paper else rate * s)
-        t = self.terms
-        t.s[:] = s_k
-        t.a_eq[:] = a_k
-        t.w[:] = self._w
-        t.fhat[:] = fhat
-        t.wnorm[:] = self._wnorm
-        self._w = w_next
+        self.terms.fhat[:] = fhat
+        self.terms.wnorm[:] = self._wnorm
+        self._advance(s_k, a_k, w_next)
         self._wnorm = self._rbf.adapt(coef, self._leak, self._w_max)
         return v
 

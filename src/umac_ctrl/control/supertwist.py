@@ -62,3 +62,11 @@ class TwistingController(Controller):
         """Restore {"w": (n,)}."""
         self._expect_keys(snap, ("w",))
         self._w = self._state_array(snap, "w", (self.n,)).tolist()
+
+    def _advance(self, s: list[float], a_eq: list[float], w_next: list[float]) -> None:
+        """Publish this step's terms (w as it was before the step), then take the Euler step."""
+        t = self.terms
+        t.s[:] = s
+        t.a_eq[:] = a_eq
+        t.w[:] = self._w
+        self._w = w_next
