@@ -312,7 +312,9 @@ class EchoPeer:
             s.close()
 
 
-def _exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
+def exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
+    """The cycle exchange over loopback ``kind`` (tcp/udp) against an echo peer, as a ratio to a
+    bare socket round trip of the same bytes; the measurement also checks one request a cycle."""
     def run(quick: bool) -> Measurement:
         from umac_ctrl.pmac import CycleExchange, Pmac, open_transport
         from umac_ctrl.pmac.codec import encode_getresponse
@@ -340,14 +342,17 @@ def _exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
                 with Pmac(open_transport(f"{kind}://127.0.0.1:{peer.port}",
                                          timeout_s=1.0)) as pmac:
                     bare_us = median_us(bare_round_trip, n)
+                    before = pmac.transport.counters.requests
                     ours_us = median_us(lambda: pmac.exchange(xch, pct, CYCLE_HEARTBEAT), n)
+                    per_cycle = (pmac.transport.counters.requests - before) / (n + n // 10)
             finally:
                 bare.close()
         finally:
             peer.close()
         ratio = ours_us / bare_us
-        return Measurement(ratio, ratio <= 2.0,
-                           f"exchange {ours_us:.1f} us vs bare {bare_us:.1f} us")
+        return Measurement(ratio, ratio <= 2.0 and per_cycle == 1.0,
+                           f"exchange {ours_us:.1f} us vs bare {bare_us:.1f} us, "
+                           f"{per_cycle:g} requests/cycle")
 
     return run
 
@@ -454,9 +459,9 @@ FIGURES: tuple[Figure, ...] = (
     Figure("codec", "cycle codec encode+decode", "<= 20 us", "us",
            _timed_figure(20.0, _codec_cycle, 20_000, 2_000)),
     Figure("exchange-tcp", "TCP exchange / bare round trip", "<= 2x", "x",
-           _exchange_vs_bare("tcp")),
+           exchange_vs_bare("tcp")),
     Figure("exchange-udp", "UDP exchange / bare round trip", "<= 2x", "x",
-           _exchange_vs_bare("udp")),
+           exchange_vs_bare("udp")),
     Figure("emulator-cycle", "emulator cycle processing", "<= 100 us", "us",
            _timed_figure(100.0, _emulator_cycle, 5_000, 500)),
     Figure("emulator-realtime", "emulator servo 2.2586 kHz under 1000 UDP exchanges/s",
