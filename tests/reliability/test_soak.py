@@ -48,6 +48,8 @@ def soak_config(tmp_path: Path, seconds: float) -> Path:
     text = EMULATOR_CONFIG.read_text()
     text = text.replace("kind: electrocoating", "kind: csv", 1)
     text = text.replace("csv_path: null", f"csv_path: {csv}", 1)
+    # As on the prototype PC: SCHED_FIFO where permitted (the run lists it as refused if not).
+    text = text.replace("sched_fifo: false", "sched_fifo: true", 1)
     path = tmp_path / "soak.yaml"
     path.write_text(text)
     return path
@@ -59,6 +61,7 @@ def rss_mb(pid: int) -> float:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(SECONDS + 300)  # the run itself, plus start-up, the log and the checks
 def test_soak(tmp_path):
     config = soak_config(tmp_path, SECONDS)
     log = tmp_path / "soak.mcap"

@@ -7,6 +7,8 @@ it opened (``{"tcp": "127.0.0.1:PORT", "udp": …, "pty": "/dev/pts/N", "control
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
 import os
 import signal
@@ -16,6 +18,14 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _terminate_with_parent() -> None:
+    """In the child before exec: SIGTERM when the parent dies (Linux prctl; a no-op elsewhere)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 class EmulatorStartError(RuntimeError):
@@ -47,10 +57,12 @@ class EmulatorProcess:
         ready = Path(self._dir.name) / "ready.json"
         self._output = open(Path(self._dir.name) / "output.txt", "wb")  # noqa: SIM115
         # Its own session: a Ctrl-C at the terminal reaches the loop, which stops the run and
-        # then this process, in that order.
+        # then this process, in that order. If the loop dies without stopping it (SIGKILL), the
+        # kernel sends it SIGTERM, so no emulator is left running on its own.
         self.process = subprocess.Popen([*self.args, "--ready-file", str(ready)],
                                         stdin=subprocess.DEVNULL, stdout=self._output,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
+                                        stderr=subprocess.STDOUT, start_new_session=True,
+                                        preexec_fn=_terminate_with_parent)
         deadline = time.monotonic() + timeout_s
         while not ready.exists():
             if self.process.poll() is not None:
