@@ -51,7 +51,7 @@ def _make(text: str, expect: int | None, idempotent: bool) -> Command:
 
 
 def _motors(motors: Iterable[int]) -> list[int]:
-    ms = [guard.index(m, 1, MAX_MOTOR, "motor") for m in motors]
+    ms = [_motor(m) for m in motors]
     if not ms:
         raise GuardError("refused: no motors given")
     return ms
@@ -95,20 +95,27 @@ def statuses(motors: Iterable[int]) -> Command:
     return motor_reads(motors, "?")
 
 
+def _motor(motor: int) -> int:
+    return guard.index(motor, 1, MAX_MOTOR, "motor")
+
+
+def _cs(cs: int) -> int:
+    return guard.index(cs, 1, MAX_CS, "coordinate system")
+
+
 def open_loop(motor: int, pct: float) -> Command:
     """``#nO{pct}``: open-loop output, percent of Ixx69 (-100..100)."""
-    m = guard.index(motor, 1, MAX_MOTOR, "motor")
-    return _make(f"#{m}O{guard.number(pct, limit=100.0, what='output %')}", 0, False)
+    return _make(f"#{_motor(motor)}O{guard.number(pct, limit=100.0, what='output %')}", 0, False)
 
 
 def kill(motor: int) -> Command:
     """``#nK``: kill one motor (open loop, zero output, amplifier disabled)."""
-    return _make(f"#{guard.index(motor, 1, MAX_MOTOR, 'motor')}K", 0, False)
+    return _make(f"#{_motor(motor)}K", 0, False)
 
 
 def enable(motor: int) -> Command:
     """``#nJ/``: close the loop at the present position (enables the amplifier)."""
-    return _make(f"#{guard.index(motor, 1, MAX_MOTOR, 'motor')}J/", 0, False)
+    return _make(f"#{_motor(motor)}J/", 0, False)
 
 
 # -- variables ------------------------------------------------------------------------------------
@@ -210,18 +217,17 @@ def plc_control_word(n: int) -> Command:
 
 def run_program(cs: int, prog: int) -> Command:
     """``&1B10R``: point coordinate system ``cs`` at program ``prog`` and run it."""
-    c = guard.index(cs, 1, MAX_CS, "coordinate system")
-    return _make(f"&{c}B{guard.index(prog, 1, MAX_PROGRAM, 'program')}R", 0, False)
+    return _make(f"&{_cs(cs)}B{guard.index(prog, 1, MAX_PROGRAM, 'program')}R", 0, False)
 
 
 def abort(cs: int) -> Command:
     """``&nA``: abort the coordinate system's program and moves."""
-    return _make(f"&{guard.index(cs, 1, MAX_CS, 'coordinate system')}A", 0, False)
+    return _make(f"&{_cs(cs)}A", 0, False)
 
 
 def cs_status(cs: int) -> Command:
     """``&n??``: coordinate system status, three 24-bit hex words."""
-    return _make(f"&{guard.index(cs, 1, MAX_CS, 'coordinate system')}??", 1, True)
+    return _make(f"&{_cs(cs)}??", 1, True)
 
 
 # -- control characters ---------------------------------------------------------------------------
