@@ -244,6 +244,9 @@ def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[.
 side_terms = make_side_kernel(math.sqrt, math.sin, math.cos)
 """The scalar (float) instantiation of the one-side dynamics kernel."""
 
+side_terms_array = make_side_kernel(np.sqrt, np.sin, np.cos)
+"""The numpy instantiation: every argument and result an array of runs."""
+
 
 def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
     """Solve the symmetric 3×3 system M x = r by cofactors (floats or arrays of runs)."""
@@ -264,7 +267,8 @@ def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
 class NominalModel:
     """The controller's model M̂(q), bias(q, q̇) = Ĉq̇ + Ĝ of all six joints.
 
-    Two identical sides, no coupling, no friction, no bath, no model error.
+    Two identical sides, no coupling, no friction, no bath, no model error. ``mass_bias``
+    gives both from one evaluation of each side; ``batch_mass_times`` does so for many runs.
     """
 
     n = N_JOINTS
@@ -274,11 +278,23 @@ class NominalModel:
 
     def mass(self, q: np.ndarray) -> np.ndarray:
         """M̂(q), shape (6, 6), block diagonal with one 3×3 block per side."""
+        # M does not depend on q̇, so this is bitwise the M̂ of mass_bias at any q̇.
+        return self.mass_bias(q, _REST)[0]
+
+    def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Ĉ(q, q̇)q̇ + Ĝ(q), shape (6,)."""
+        return self.mass_bias(q, dq)[1]
+
+    def mass_bias(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M̂(q) of shape (6, 6), bias(q, q̇) of shape (6,))."""
         qs = q.tolist() if isinstance(q, np.ndarray) else list(q)
+        vs = dq.tolist() if isinstance(dq, np.ndarray) else list(dq)
         p = self.params
-        a11, a12, a13, a22, a23, a33 = side_terms(p, qs[0], qs[1], qs[2], 0.0, 0.0, 0.0)[:6]
-        b11, b12, b13, b22, b23, b33 = side_terms(p, qs[3], qs[4], qs[5], 0.0, 0.0, 0.0)[:6]
-        return np.array(
+        a11, a12, a13, a22, a23, a33, a1, a2, a3 = side_terms(
+            p, qs[0], qs[1], qs[2], vs[0], vs[1], vs[2])[:9]
+        b11, b12, b13, b22, b23, b33, b1, b2, b3 = side_terms(
+            p, qs[3], qs[4], qs[5], vs[3], vs[4], vs[5])[:9]
+        mass = np.array(
             (
                 (a11, a12, a13, 0.0, 0.0, 0.0),
                 (a12, a22, a23, 0.0, 0.0, 0.0),
@@ -288,12 +304,33 @@ class NominalModel:
                 (0.0, 0.0, 0.0, b13, b23, b33),
             )
         )
+        return mass, np.array((a1, a2, a3, b1, b2, b3))
 
-    def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Ĉ(q, q̇)q̇ + Ĝ(q), shape (6,)."""
-        qs = q.tolist() if isinstance(q, np.ndarray) else list(q)
-        vs = dq.tolist() if isinstance(dq, np.ndarray) else list(dq)
-        p = self.params
-        a = side_terms(p, qs[0], qs[1], qs[2], vs[0], vs[1], vs[2])
-        b = side_terms(p, qs[3], qs[4], qs[5], vs[3], vs[4], vs[5])
-        return np.array((a[6], a[7], a[8], b[6], b[7], b[8]))
+    def batch_mass_times(self, q: np.ndarray, dq: np.ndarray,
+                         v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M̂(q)·v, bias(q, q̇)) of many runs, each of shape (R, 6), for arrays of shape (R, 6).
+
+        Both sides go through one array evaluation of the kernel: the left side's R runs
+        followed by the right side's; M̂·v is taken block by block.
+        """
+        runs = q.shape[0]
+        m11, m12, m13, m22, m23, m33, b1, b2, b3 = side_terms_array(
+            self.params, *_by_side(q), *_by_side(dq))[:9]
+        v1, v2, v3 = _by_side(v)
+        mv = (m11 * v1 + m12 * v2 + m13 * v3, m12 * v1 + m22 * v2 + m23 * v3,
+              m13 * v1 + m23 * v2 + m33 * v3)
+        return _by_run(mv, runs), _by_run((b1, b2, b3), runs)
+
+
+def _by_side(x: np.ndarray) -> np.ndarray:
+    """(R, 6) -> rows [q1, q2, φ] of shape (2R,): the left side's runs, then the right's."""
+    runs = x.shape[0]
+    return x.T.reshape(2, 3, runs).transpose(1, 0, 2).reshape(3, 2 * runs)
+
+
+def _by_run(rows: tuple, runs: int) -> np.ndarray:
+    """The inverse of :func:`_by_side`."""
+    return np.stack(rows).reshape(3, 2, runs).transpose(2, 1, 0).reshape(runs, 6)
+
+
+_REST = (0.0,) * N_JOINTS

@@ -3,7 +3,13 @@
 A law subclasses :class:`Controller` and implements ``_law`` (per-joint v from the errors,
 advancing its own state after using it) plus its state accessors. The hot path converts the
 (n,) inputs to Python floats once, because per-joint scalar math is far cheaper than numpy
-on arrays this small; numpy is used for the (n, n) product M̂·v only.
+on arrays this small; numpy is used for the (n, n) product M̂·v only. Each law writes its
+per-joint formula once (see ``elementwise``) and also steps it on arrays of many runs
+(``_batch_state`` / ``_batch_law``), which :class:`~umac_ctrl.control.batch.BatchController`
+uses for Monte Carlo.
+
+A model may offer ``mass_bias(q, dq) -> (M̂, bias)``: the step then takes both from one
+evaluation of the geometry instead of two.
 """
 
 from __future__ import annotations
@@ -72,6 +78,15 @@ class Controller(ABC):
         self._g, self.gains = resolve(self.name, self.PARAMS, gains, self.n)
         self.terms = Terms(self.n)
         self._v = np.zeros(self.n)
+        self._mass_bias = getattr(model, "mass_bias", None) or _separately(model)
+        self._rows: list[tuple] = []
+        self._cols: tuple[np.ndarray, ...] = ()
+
+    def _set_rows(self, rows: list[tuple]) -> None:
+        """The per-joint constants of the formula: one tuple per joint for the scalar path,
+        and the same values as one (n,) array per constant for the batched one."""
+        self._rows = rows
+        self._cols = tuple(np.array(c) for c in zip(*rows, strict=True))
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray,
              dq_ref: np.ndarray, ddq_ref: np.ndarray) -> np.ndarray:
@@ -88,9 +103,10 @@ class Controller(ABC):
         if not math.isfinite(sum(e) + sum(de) + sum(ddq)):
             _check_finite(q=q, dq=dq, q_ref=q_ref, dq_ref=dq_ref, ddq_ref=ddq_ref)
         self._v[:] = self._law(q, dq, e, de, ddq)
-        mv = self._model.mass(q).dot(self._v)
+        mass, bias = self._mass_bias(q, dq)
+        mv = mass.dot(self._v)
         if self._use_bias:
-            return self._model.bias(q, dq) - mv
+            return bias - mv
         np.negative(mv, out=mv)
         return mv
 
@@ -109,6 +125,15 @@ class Controller(ABC):
 
         Uses the state as it was before the step, fills ``terms``, then advances the state.
         """
+
+    def _batch_state(self, runs: int) -> dict[str, Any]:
+        """The initial state of ``runs`` copies of this law as arrays (none if memoryless)."""
+        return {}
+
+    @abstractmethod
+    def _batch_law(self, state: dict[str, Any], q: np.ndarray, dq: np.ndarray, e: np.ndarray,
+                   de: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """``_law`` for (runs, n) arrays: v of every run; advances ``state`` (no terms)."""
 
     def reset(self) -> None:
         """Back to the initial state (w = 0, Ŵ = Ŵ₀) with zero terms."""
@@ -135,6 +160,13 @@ class Controller(ABC):
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name} n={self.n} dt={self.dt}>"
+
+
+def _separately(model: DynamicsModel):
+    def mass_bias(q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return model.mass(q), model.bias(q, dq)
+
+    return mass_bias
 
 
 def _check_finite(**arrays: np.ndarray) -> None:

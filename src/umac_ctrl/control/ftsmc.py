@@ -7,8 +7,16 @@ from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
 from umac_ctrl.control.base import Controller
+from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
-from umac_ctrl.control.sig import sig, sign
+
+
+def ftsmc_joint(e, de, ddq, lam, gamma, eta, ks, eps, ops: Ops) -> tuple:
+    """(v, s, a_eq) of one joint (floats) or of many (arrays); sig^γ(0) = 0 as γ > 0."""
+    ae = abs(e)
+    s = de + lam * ops.copysign(ae**gamma, e)
+    a_eq = lam * gamma * ops.maximum(ae, eps) ** (gamma - 1.0) * de
+    return -ddq + a_eq + eta * ops.sign(s) + ks * s, s, a_eq
 
 
 class Ftsmc(Controller):
@@ -26,16 +34,18 @@ class Ftsmc(Controller):
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
         super().__init__(n, model, dt, gains)
         p = self._g
-        self._rows = list(zip(p["lam"], p["gamma"], p["eta"], p["ks"], p["eps"], strict=True))
+        self._set_rows(list(zip(p["lam"], p["gamma"], p["eta"], p["ks"], p["eps"], strict=True)))
 
     def _law(self, q, dq, e, de, ddq):
         v, s_k, a_k = [], [], []
-        for ei, dei, ddi, (lam, gam, eta, ks, ep) in zip(e, de, ddq, self._rows, strict=True):
-            s = dei + lam * sig(ei, gam)
-            a_eq = lam * gam * max(abs(ei), ep) ** (gam - 1.0) * dei
-            v.append(-ddi + a_eq + eta * sign(s) + ks * s)
+        for ei, dei, ddi, row in zip(e, de, ddq, self._rows, strict=True):
+            vi, s, a_eq = ftsmc_joint(ei, dei, ddi, *row, SCALAR)
+            v.append(vi)
             s_k.append(s)
             a_k.append(a_eq)
         self.terms.s[:] = s_k
         self.terms.a_eq[:] = a_k
         return v
+
+    def _batch_law(self, state, q, dq, e, de, ddq):
+        return ftsmc_joint(e, de, ddq, *self._cols, ARRAY)[0]

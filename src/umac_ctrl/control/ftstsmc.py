@@ -6,11 +6,19 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
+from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
-from umac_ctrl.control.sig import sign
 from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
 
 W_LAWS = ("paper", "uniform")
+
+
+def ftstsmc_joint(e, de, ddq, w, k1, k2, k3, k4, rho, alpha, beta, eps, uniform: bool,
+                  ops: Ops) -> tuple:
+    """(v, s, a_eq, ẇ) of one joint (floats) or of many (arrays)."""
+    s, a_eq = fixed_time_surface(e, de, alpha, beta, eps, ops)
+    half, three_half, wdot = super_twisting(s, k2, k4, uniform, ops)
+    return -ddq + a_eq + rho * ops.sign(s) + k1 * half + k3 * three_half - w, s, a_eq, wdot
 
 
 class Ftstsmc(TwistingController):
@@ -36,19 +44,22 @@ class Ftstsmc(TwistingController):
         p = self._g
         self._uniform = p["w_law"] == "uniform"
         # One tuple of gains per joint, so the hot loop unpacks instead of indexing.
-        self._rows = list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["rho"], p["alpha"],
-                              p["beta"], p["eps"], strict=True))
+        self._set_rows(list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["rho"], p["alpha"],
+                                p["beta"], p["eps"], strict=True)))
 
     def _law(self, q, dq, e, de, ddq):
         dt, uniform = self.dt, self._uniform
         v, s_k, a_k, w_next = [], [], [], []
-        for ei, dei, ddi, wi, (k1, k2, k3, k4, rho, al, be, ep) in zip(
-                e, de, ddq, self._w, self._rows, strict=True):
-            s, a_eq = fixed_time_surface(ei, dei, al, be, ep)
-            half, three_half, wdot = super_twisting(s, k2, k4, uniform)
-            v.append(-ddi + a_eq + rho * sign(s) + k1 * half + k3 * three_half - wi)
+        for ei, dei, ddi, wi, row in zip(e, de, ddq, self._w, self._rows, strict=True):
+            vi, s, a_eq, wdot = ftstsmc_joint(ei, dei, ddi, wi, *row, uniform, SCALAR)
+            v.append(vi)
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
         self._advance(s_k, a_k, w_next)
+        return v
+
+    def _batch_law(self, state, q, dq, e, de, ddq):
+        v, _, _, wdot = ftstsmc_joint(e, de, ddq, state["w"], *self._cols, self._uniform, ARRAY)
+        state["w"] = state["w"] + self.dt * wdot
         return v

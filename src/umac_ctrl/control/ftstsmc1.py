@@ -6,8 +6,17 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
+from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.supertwist import TwistingController, super_twisting
+
+
+def ftstsmc1_joint(e, de, ddq, w, c, k1, k2, k3, k4, ops: Ops) -> tuple:
+    """(v, s, a_eq, ẇ) of one joint (floats) or of many (arrays)."""
+    s = de + c * e
+    a_eq = c * de
+    half, three_half, wdot = super_twisting(s, k2, k4, True, ops)
+    return -ddq + a_eq + k1 * half + k3 * three_half - w, s, a_eq, wdot
 
 
 class Ftstsmc1(TwistingController):
@@ -29,19 +38,21 @@ class Ftstsmc1(TwistingController):
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
         super().__init__(n, model, dt, gains)
         p = self._g
-        self._rows = list(zip(p["c"], p["k1"], p["k2"], p["k3"], p["k4"], strict=True))
+        self._set_rows(list(zip(p["c"], p["k1"], p["k2"], p["k3"], p["k4"], strict=True)))
 
     def _law(self, q, dq, e, de, ddq):
         dt = self.dt
         v, s_k, a_k, w_next = [], [], [], []
-        for ei, dei, ddi, wi, (c, k1, k2, k3, k4) in zip(e, de, ddq, self._w, self._rows,
-                                                          strict=True):
-            s = dei + c * ei
-            a_eq = c * dei
-            half, three_half, wdot = super_twisting(s, k2, k4, True)
-            v.append(-ddi + a_eq + k1 * half + k3 * three_half - wi)
+        for ei, dei, ddi, wi, row in zip(e, de, ddq, self._w, self._rows, strict=True):
+            vi, s, a_eq, wdot = ftstsmc1_joint(ei, dei, ddi, wi, *row, SCALAR)
+            v.append(vi)
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
         self._advance(s_k, a_k, w_next)
+        return v
+
+    def _batch_law(self, state, q, dq, e, de, ddq):
+        v, _, _, wdot = ftstsmc1_joint(e, de, ddq, state["w"], *self._cols, ARRAY)
+        state["w"] = state["w"] + self.dt * wdot
         return v

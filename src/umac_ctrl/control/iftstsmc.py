@@ -8,10 +8,20 @@ from typing import Any, ClassVar
 import numpy as np
 
 from umac_ctrl.control import gains as g
+from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
 from umac_ctrl.control.ftstsmc import W_LAWS
 from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.rbf import RbfNetworks, default_centres
 from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
+
+
+def iftstsmc_joint(e, de, ddq, w, fhat, k1, k2, k3, k4, alpha, beta, eps, rate, uniform: bool,
+                   paper: bool, ops: Ops) -> tuple:
+    """(v, s, a_eq, ẇ, dt·(Ŵ̇ coefficient)) of one joint (floats) or of many (arrays)."""
+    s, a_eq = fixed_time_surface(e, de, alpha, beta, eps, ops)
+    half, three_half, wdot = super_twisting(s, k2, k4, uniform, ops)
+    v = fhat - ddq + a_eq + k1 * half + k3 * three_half - w
+    return v, s, a_eq, wdot, rate * (s * abs(s)) if paper else rate * s
 
 
 class Iftstsmc(TwistingController):
@@ -62,34 +72,47 @@ class Iftstsmc(TwistingController):
         self._use_bias = p["use_bias"]
         self._uniform = p["w_law"] == "uniform"
         self._paper_adapt = p["adapt"] == "paper"
-        self._rbf = RbfNetworks(centres, np.array(p["width"]), np.array(p["q_center"]),
-                                np.array(p["q_span"]), np.array(p["v_span"]), w0)
+        self._rbf_shape = (centres, np.array(p["width"]), np.array(p["q_center"]),
+                           np.array(p["q_span"]), np.array(p["v_span"]))
+        self._rbf = RbfNetworks(*self._rbf_shape, w0)
         leak = self.dt * (np.array(p["leakage"]) * np.array(p["gamma"]))[:, None]
         self._leak = leak if leak.any() and not self._paper_adapt else None
         # dt·(adaptation gain) per joint: γ, or Γ = 3(k2 + k1²) for the paper's law.
         rate = ([self.dt * (3.0 * (k2 + k1 * k1)) for k1, k2 in zip(p["k1"], p["k2"], strict=True)]
                 if self._paper_adapt else [self.dt * x for x in p["gamma"]])
-        self._rows = list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["alpha"], p["beta"],
-                              p["eps"], rate, strict=True))
+        self._set_rows(list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["alpha"], p["beta"],
+                                p["eps"], rate, strict=True)))
         self._wnorm = self._rbf.norms()
 
     def _law(self, q, dq, e, de, ddq):
         dt, uniform, paper = self.dt, self._uniform, self._paper_adapt
-        fhat = self._rbf.activate(q, dq)
+        fhat = self._rbf.activate(q, dq).tolist()
         v, s_k, a_k, w_next, coef = [], [], [], [], []
-        for ei, dei, ddi, wi, fi, (k1, k2, k3, k4, al, be, ep, rate) in zip(
-                e, de, ddq, self._w, fhat, self._rows, strict=True):
-            s, a_eq = fixed_time_surface(ei, dei, al, be, ep)
-            half, three_half, wdot = super_twisting(s, k2, k4, uniform)
-            v.append(fi - ddi + a_eq + k1 * half + k3 * three_half - wi)
+        for ei, dei, ddi, wi, fi, row in zip(e, de, ddq, self._w, fhat, self._rows, strict=True):
+            vi, s, a_eq, wdot, ci = iftstsmc_joint(ei, dei, ddi, wi, fi, *row, uniform, paper,
+                                                   SCALAR)
+            v.append(vi)
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
-            coef.append(rate * (s * abs(s)) if paper else rate * s)
+            coef.append(ci)
         self.terms.fhat[:] = fhat
         self.terms.wnorm[:] = self._wnorm
         self._advance(s_k, a_k, w_next)
         self._wnorm = self._rbf.adapt(coef, self._leak, self._w_max)
+        return v
+
+    def _batch_state(self, runs: int) -> dict[str, Any]:
+        """{"w": zeros (runs, n), "rbf": networks with Ŵ₀ in every run}."""
+        w0 = np.broadcast_to(self._rbf.w0, (runs, *self._rbf.w0.shape))
+        return {"w": np.zeros((runs, self.n)), "rbf": RbfNetworks(*self._rbf_shape, w0)}
+
+    def _batch_law(self, state, q, dq, e, de, ddq):
+        rbf = state["rbf"]
+        v, _, _, wdot, coef = iftstsmc_joint(e, de, ddq, state["w"], rbf.activate(q, dq),
+                                             *self._cols, self._uniform, self._paper_adapt, ARRAY)
+        state["w"] = state["w"] + self.dt * wdot
+        rbf.adapt(coef, self._leak, self._w_max)
         return v
 
     def reset(self) -> None:

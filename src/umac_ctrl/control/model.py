@@ -39,3 +39,8 @@ class IdentityModel:
     def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Zeros (read-only)."""
         return self._bias
+
+    def batch_mass_times(self, q: np.ndarray, dq: np.ndarray,
+                         v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(v, zeros) for arrays of many runs (see ``control.batch``)."""
+        return v, np.zeros_like(v)

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from collections.abc import Mapping
+from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
 from umac_ctrl.control.base import Controller
+from umac_ctrl.control.model import DynamicsModel
+
+
+def pd_joint(e, de, ddq, kp, kd):
+    """v of one joint (floats) or of many (arrays)."""
+    return -ddq + kd * de + kp * e
 
 
 class Pd(Controller):
@@ -17,7 +24,13 @@ class Pd(Controller):
         "kd": g.vector(20.0, "positive"),
     }
 
+    def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
+        super().__init__(n, model, dt, gains)
+        self._set_rows(list(zip(self._g["kp"], self._g["kd"], strict=True)))
+
     def _law(self, q, dq, e, de, ddq):
-        return [-ddi + kd * dei + kp * ei
-                for ei, dei, ddi, kp, kd in zip(e, de, ddq, self._g["kp"], self._g["kd"],
-                                                strict=True)]
+        return [pd_joint(ei, dei, ddi, kp, kd)
+                for ei, dei, ddi, (kp, kd) in zip(e, de, ddq, self._rows, strict=True)]
+
+    def _batch_law(self, state, q, dq, e, de, ddq):
+        return pd_joint(e, de, ddq, *self._cols)

@@ -1,10 +1,13 @@
 """Gaussian RBF networks, one per joint, evaluated for all joints at once.
 
 numpy pays here (unlike the per-joint sliding-mode math): the n×m layer is a handful of
-whole-array operations on preallocated buffers instead of n·m scalar exponentials.
+whole-array operations on preallocated buffers instead of n·m scalar exponentials. The same
+code serves a batch of independent runs: weights of shape (runs, n, m), inputs (runs, n).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -16,11 +19,14 @@ def default_centres(m: int = 5) -> np.ndarray:
 
 
 class RbfNetworks:
-    """h_ij = exp(−‖z_i − c_j‖² / (2b²)), z_i = [(q_i − q̄_i)/Δq_i, q̇_i/v̄_i]; f̂_i = Ŵ_iᵀh_i."""
+    """h_ij = exp(−‖z_i − c_j‖² / (2b²)), z_i = [(q_i − q̄_i)/Δq_i, q̇_i/v̄_i]; f̂_i = Ŵ_iᵀh_i.
+
+    ``w0`` has shape (n, m) for one run, or (runs, n, m) for a batch.
+    """
 
     def __init__(self, centres: np.ndarray, width: np.ndarray, q_center: np.ndarray,
                  q_span: np.ndarray, v_span: np.ndarray, w0: np.ndarray) -> None:
-        n, m = w0.shape
+        m = w0.shape[-1]
         self._c0 = np.ascontiguousarray(centres[:, 0])
         self._c1 = np.ascontiguousarray(centres[:, 1])
         # Pre-tiled to (n, m): same-shape ufuncs cost about half of broadcasting ones here.
@@ -29,15 +35,15 @@ class RbfNetworks:
         self._q_center, self._q_span, self._v_span = q_center, q_span, v_span
         self.w0 = w0.copy()
         self.weights = w0.copy()
-        self.h = np.zeros((n, m))
-        self._z0, self._z1 = np.zeros(n), np.zeros(n)
-        self._z0_col, self._z1_col = self._z0[:, None], self._z1[:, None]  # broadcast views
-        self._d = np.zeros((n, m))
-        self._tmp = np.zeros((n, m))
-        self._coef = np.zeros((n, 1))
+        self.h = np.zeros(w0.shape)
+        self._z0, self._z1 = np.zeros(w0.shape[:-1]), np.zeros(w0.shape[:-1])
+        self._z0_col, self._z1_col = self._z0[..., None], self._z1[..., None]  # broadcast views
+        self._d = np.zeros(w0.shape)
+        self._tmp = np.zeros(w0.shape)
+        self._coef = np.zeros((*w0.shape[:-1], 1))
 
-    def activate(self, q: np.ndarray, dq: np.ndarray) -> list[float]:
-        """Fill ``h`` for the state (q, q̇) and return f̂ per joint as floats."""
+    def activate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Fill ``h`` for the state (q, q̇) and return f̂ per joint (a new array)."""
         z0, z1, d, tmp, h = self._z0, self._z1, self._d, self._tmp, self.h
         np.subtract(q, self._q_center, out=z0)
         np.divide(z0, self._q_span, out=z0)
@@ -50,13 +56,13 @@ class RbfNetworks:
         np.divide(d, self._neg_two_b2, out=d)
         np.exp(d, out=h)
         np.multiply(self.weights, h, out=tmp)
-        return tmp.dot(self._ones).tolist()
+        return tmp.dot(self._ones)
 
     def norms(self) -> np.ndarray:
         """‖Ŵ_i‖ per joint (a new array)."""
         return np.sqrt((self.weights * self.weights).dot(self._ones))
 
-    def adapt(self, coef: list[float], leak: np.ndarray | None, w_max: np.ndarray) -> np.ndarray:
+    def adapt(self, coef: Any, leak: np.ndarray | None, w_max: np.ndarray) -> np.ndarray:
         """Forward-Euler update with the ``h`` of the last :meth:`activate`, then projection.
 
         Ŵ_i ← Ŵ_i + coef_i·h_i − leak_i·Ŵ_i, where the caller has folded dt into both:
@@ -64,7 +70,7 @@ class RbfNetworks:
         ‖Ŵ_i‖ > W_max,i, Ŵ_i is scaled back onto the sphere. Returns the new ‖Ŵ_i‖.
         """
         step = self._tmp
-        self._coef[:, 0] = coef
+        self._coef[..., 0] = coef
         np.multiply(self.h, self._coef, out=step)
         if leak is not None:
             step -= leak * self.weights
@@ -73,7 +79,7 @@ class RbfNetworks:
         over = norms > w_max
         if over.any():
             scale = np.where(over, w_max / np.where(over, norms, 1.0), 1.0)
-            self.weights *= scale[:, None]
+            self.weights *= scale[..., None]
             norms = np.where(over, w_max, norms)
         return norms
 

@@ -1,20 +1,23 @@
-"""Scalar building blocks shared by the super-twisting laws (CONTROL.md), one joint at a time."""
+"""Building blocks shared by the super-twisting laws (CONTROL.md): one joint's floats or arrays.
+
+Each function takes an :class:`~umac_ctrl.control.elementwise.Ops`: ``SCALAR`` (the default)
+for floats, ``ARRAY`` for numpy arrays of any matching shape.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from math import copysign, sqrt
 from typing import Any
 
 import numpy as np
 
 from umac_ctrl.control.base import Controller
+from umac_ctrl.control.elementwise import SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
-from umac_ctrl.control.sig import sign
 
 
-def fixed_time_surface(e: float, de: float, alpha: float, beta: float,
-                       eps: float) -> tuple[float, float]:
+def fixed_time_surface(e: Any, de: Any, alpha: Any, beta: Any, eps: Any,
+                       ops: Ops = SCALAR) -> tuple[Any, Any]:
     """(s, a_eq) of paper eq. (7)/(8).
 
     s = ė + sig^α(e) + sig^β(e);  a_eq = α·|e|_ε^(α−1)·ė + β·|e|^(β−1)·ė with |e|_ε = max(|e|, ε)
@@ -23,21 +26,22 @@ def fixed_time_surface(e: float, de: float, alpha: float, beta: float,
     ae = abs(e)
     # Summed in the order written, like an independent evaluation of the formula would.
     # copysign at e = 0 is harmless: both powers are 0 there for α, β > 0.
-    s = de + copysign(ae**alpha, e) + copysign(ae**beta, e)
-    a_eq = alpha * max(ae, eps) ** (alpha - 1.0) * de + beta * ae ** (beta - 1.0) * de
+    s = de + ops.copysign(ae**alpha, e) + ops.copysign(ae**beta, e)
+    a_eq = alpha * ops.maximum(ae, eps) ** (alpha - 1.0) * de + beta * ae ** (beta - 1.0) * de
     return s, a_eq
 
 
-def super_twisting(s: float, k2: float, k4: float, uniform: bool) -> tuple[float, float, float]:
+def super_twisting(s: Any, k2: Any, k4: Any, uniform: bool,
+                   ops: Ops = SCALAR) -> tuple[Any, Any, Any]:
     """(sig^½(s), sig^{3/2}(s), ẇ) with the negative-feedback ẇ of CONTROL.md.
 
     ẇ = −k2·sig^½(s) − k4·sig^{3/2}(s) (paper), or −k2·sign(s) − k4·sig²(s) (uniform).
     """
     a = abs(s)
-    r = sqrt(a)
-    half = copysign(r, s)
-    three_half = copysign(a * r, s)
-    wdot = (-k2 * sign(s) - k4 * (s * a) if uniform
+    r = ops.sqrt(a)
+    half = ops.copysign(r, s)
+    three_half = ops.copysign(a * r, s)
+    wdot = (-k2 * ops.sign(s) - k4 * (s * a) if uniform
             else -k2 * half - k4 * three_half)
     return half, three_half, wdot
 
@@ -62,6 +66,10 @@ class TwistingController(Controller):
         """Restore {"w": (n,)}."""
         self._expect_keys(snap, ("w",))
         self._w = self._state_array(snap, "w", (self.n,)).tolist()
+
+    def _batch_state(self, runs: int) -> dict[str, Any]:
+        """{"w": zeros (runs, n)}."""
+        return {"w": np.zeros((runs, self.n))}
 
     def _advance(self, s: list[float], a_eq: list[float], w_next: list[float]) -> None:
         """Publish this step's terms (w as it was before the step), then take the Euler step."""
