@@ -7,6 +7,7 @@ function of time: every integrator stage sees a consistent value and runs repeat
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -44,6 +45,17 @@ class Disturbance:
             # Each unit sinusoid has variance ½, so this amplitude gives the configured std.
             scale = float(cfg.noise_std) * kappa * math.sqrt(2.0 / NOISE_COMPONENTS)
             self._noise = (omega, phi, scale)
+
+    def select(self, rows: slice) -> Disturbance:
+        """The same disturbance restricted to runs ``rows`` of a batch."""
+        if self._sin is math.sin:
+            raise ValueError("select needs a disturbance of a batch of runs")
+        out = copy.copy(self)
+        out._phase = [p[rows] for p in self._phase]
+        if self._noise is not None:
+            omega, phi, scale = self._noise
+            out._noise = (omega[..., rows], phi[..., rows], scale)
+        return out
 
     def values(self, t: float) -> list:
         """d(t) for the six joints: [left q1, q2, φ, right q1, q2, φ]."""

@@ -5,8 +5,8 @@ the rigid-body dynamics of ``umac_ctrl.mechanism`` (with the model error applied
 left/right coupling spring-dampers, friction, the external disturbance and the bath; κ
 (``plant.uncertainty_scale``) multiplies friction, disturbance and bath.
 
-The force model is written once (``make_rhs``) over plain arithmetic and instantiated for
-floats here and for arrays of runs in ``hil_sim.batch``.
+The force model is written once (``make_accel``, ``coupling``) over plain arithmetic; ``make_rhs``
+composes it for floats here, and ``hil_sim.batch`` for arrays of runs.
 """
 
 from __future__ import annotations
@@ -100,16 +100,15 @@ def coefficients(
     )
 
 
-def make_rhs(
-    side: Callable, sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callable
-) -> Callable:
-    """The plant's ẋ as ``rhs(c, t, x, tau, t_in, dist) -> list`` of 12 floats or arrays.
+def make_accel(sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callable) -> Callable:
+    """One side's q̈ as ``accel(c, p, s, dq, tau, dist, fx, fz, torque, t, t_in, k)``.
 
-    ``t_in`` holds each side's bath entry time (inf before entry), ``dist`` the six disturbance
-    forces; ``decay(u)`` is e^(−u) for u ≥ 0 and 0 before, ``sigmoid`` the logistic function.
+    ``s`` is the side's kernel output, ``k`` the index of its first joint in ``dq``, ``tau`` and
+    ``dist``; (fx, fz, torque) is what the connecting rod applies to this side. ``decay(u)`` is
+    e^(−u) for u ≥ 0 and 0 before, ``sigmoid`` the logistic function.
     """
 
-    def accel(c, p, s, q, dq, tau, dist, fx, fz, torque, t, t_in, k):
+    def accel(c, p, s, dq, tau, dist, fx, fz, torque, t, t_in, k):
         (m11, m12, m13, m22, m23, m33, b1, b2, b3, _, z, vx, vz, a11, a12, a21, a22) = s
         r = p.ratio
         # The bath acts at P: buoyancy and entry slam push up, quadratic drag opposes Ṗ.
@@ -148,17 +147,39 @@ def make_rhs(
         )
         return solve_sym3(m11, m12, m13, m22, m23, m33, f1, f2, f3)
 
+    return accel
+
+
+def coupling(c: Coefficients, pl: Sequence, pr: Sequence, q: Sequence, dq: Sequence) -> tuple:
+    """(fx, fz, torque) the connecting rod applies to the left side (the right gets minus).
+
+    Spring-dampers between the two P points, given as (x, z, ẋ, ż) of each side, and between
+    the two body angles θ = φ/r.
+    """
+    fx = -c.k_lin * (pl[0] - pr[0]) - c.c_lin * (pl[2] - pr[2])
+    fz = -c.k_lin * (pl[1] - pr[1]) - c.c_lin * (pl[3] - pr[3])
+    rl, rr = c.left.ratio, c.right.ratio
+    torque = -c.k_rot * (q[2] / rl - q[5] / rr) - c.c_rot * (dq[2] / rl - dq[5] / rr)
+    return fx, fz, torque
+
+
+def make_rhs(
+    side: Callable, sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callable
+) -> Callable:
+    """The plant's ẋ as ``rhs(c, t, x, tau, t_in, dist) -> list`` of 12 floats or arrays.
+
+    ``t_in`` holds each side's bath entry time (inf before entry), ``dist`` the six disturbance
+    forces; see :func:`make_accel` for the functions.
+    """
+    accel = make_accel(sqrt, tanh, sigmoid, decay)
+
     def rhs(c: Coefficients, t, x, tau, t_in, dist) -> list:
         q, dq = x[:6], x[6:]
         sl = side(c.left, q[0], q[1], q[2], dq[0], dq[1], dq[2])
         sr = side(c.right, q[3], q[4], q[5], dq[3], dq[4], dq[5])
-        # The connecting rod: spring-dampers between the two P points and the two θ.
-        fx = -c.k_lin * (sl[9] - sr[9]) - c.c_lin * (sl[11] - sr[11])
-        fz = -c.k_lin * (sl[10] - sr[10]) - c.c_lin * (sl[12] - sr[12])
-        rl, rr = c.left.ratio, c.right.ratio
-        torque = -c.k_rot * (q[2] / rl - q[5] / rr) - c.c_rot * (dq[2] / rl - dq[5] / rr)
-        al = accel(c, c.left, sl, q, dq, tau, dist, fx, fz, torque, t, t_in[0], 0)
-        ar = accel(c, c.right, sr, q, dq, tau, dist, -fx, -fz, -torque, t, t_in[1], 3)
+        fx, fz, torque = coupling(c, sl[9:13], sr[9:13], q, dq)
+        al = accel(c, c.left, sl, dq, tau, dist, fx, fz, torque, t, t_in[0], 0)
+        ar = accel(c, c.right, sr, dq, tau, dist, -fx, -fz, -torque, t, t_in[1], 3)
         return [*dq, *al, *ar]
 
     return rhs

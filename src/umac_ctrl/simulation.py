@@ -4,8 +4,8 @@ The controller runs at dt = 1 / loop.rate_hz on the exact plant state (ideal mod
 ``hardware_model``, on encoder counts sampled at the servo clock with outputs through the
 amplifiers (DAC quantisation, saturation at ±100 %; an output takes effect at the next servo
 tick). The plant starts at q_d(0) + trajectory.initial_error, q̇_d(0). ``simulate_batch``
-runs R Monte Carlo variations of the plant at once (``hil_sim.batch``) with one single-run
-controller per run.
+runs R Monte Carlo variations of the plant at once (``hil_sim.batch``) under R copies of the
+controller stepped together (``umac_ctrl.control.batch``).
 
 This module composes hil_sim with the control core, so only ``umac-ctrl simulate`` and tests
 import it.
@@ -13,8 +13,12 @@ import it.
 
 from __future__ import annotations
 
+import itertools
 import math
+import multiprocessing as mp
+import os
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,6 +30,7 @@ from hil_sim.plant import Plant
 from hil_sim.simulation import PlantSim
 from umac_ctrl.config import controller_kwargs
 from umac_ctrl.control import make_controller
+from umac_ctrl.control.batch import BatchController
 from umac_ctrl.control.metrics import tracking_metrics
 from umac_ctrl.mechanism import KinematicsError
 from umac_ctrl.trajectory import Trajectory, trajectory_from_config
@@ -193,6 +198,20 @@ class BatchResult:
     diverged: np.ndarray  # (R,) bool
 
 
+#: A Monte Carlo study runs in parts of at most this many runs, at least two parts when it has
+#: two runs or more, each part in its own process when there are cores for it. The parts
+#: depend on the run count only, never on the machine, so a seed gives the same numbers on
+#: any machine (runs in one part share its steps split at bath-entry instants).
+MAX_PART = 128
+
+
+def study_parts(runs: int) -> list[slice]:
+    """The runs of each part of a ``runs``-run Monte Carlo study."""
+    count = 1 if runs < 2 else max(2, math.ceil(runs / MAX_PART))
+    edges = [round(i * runs / count) for i in range(count + 1)]
+    return [slice(a, b) for a, b in itertools.pairwise(edges)]
+
+
 def simulate_batch(
     cfg: Any,
     controller: str | None = None,
@@ -201,42 +220,71 @@ def simulate_batch(
     duration: float | None = None,
     seed: int | None = None,
     progress: Progress | None = None,
+    workers: int | None = None,
 ) -> BatchResult:
-    """``runs`` variations of the plant (load ±40 %, friction ×0.5–2, disturbance phases)."""
+    """``runs`` variations of the plant (load ±40 %, friction ×0.5–2, disturbance phases).
+
+    The parts of :func:`study_parts` run on up to ``workers`` processes (default: one per
+    core); this process takes the first part and reports its progress.
+    """
     name = controller or cfg.controller.name
+    parts = study_parts(runs)
+    workers = min(len(parts), os.cpu_count() or 1) if workers is None else max(1, workers)
+    if workers == 1:
+        results = [
+            _simulate_part(cfg, name, runs, part, duration, seed,
+                           None if progress is None else _scaled(progress, i, len(parts)))
+            for i, part in enumerate(parts)
+        ]
+    else:
+        context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
+        with ProcessPoolExecutor(max_workers=workers - 1, mp_context=context) as pool:
+            rest = [pool.submit(_simulate_part, cfg, name, runs, part, duration, seed, None)
+                    for part in parts[1:]]
+            results = [_simulate_part(cfg, name, runs, parts[0], duration, seed, progress)]
+            results += [future.result() for future in rest]
+    rmse = np.concatenate([r[0] for r in results])
+    alive = np.concatenate([r[1] for r in results])
+    rmse[~alive] = math.nan
+    return BatchResult(controller=name, rmse=rmse, diverged=~alive)
+
+
+def _scaled(progress: Progress, index: int, count: int) -> Progress:
+    return lambda fraction: progress((index + fraction) / count)
+
+
+def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float | None,
+                   seed: int | None, progress: Progress | None) -> tuple[np.ndarray, np.ndarray]:
+    """RMSE (r, n) and which runs stayed alive (r,) for runs ``rows`` of the study."""
     traj = trajectory_from_config(cfg)
     duration = traj.duration if duration is None else duration
     dt, q0, dq0, gains = _setup(cfg, name, traj)
-    plant = BatchPlant(cfg.machine, cfg.plant, runs, seed)
+    plant = BatchPlant(cfg.machine, cfg.plant, runs, seed, rows=rows)
     model = plant.nominal_model()
-    ctrls = [make_controller(name, cfg.n_joints, model, dt, **gains) for _ in range(runs)]
+    ctrl = BatchController(make_controller(name, cfg.n_joints, model, dt, **gains), plant.runs,
+                           model)
     sim = PlantSim(plant, q0, dq0, method=PLANT_METHOD)
     _, bound = _limits(cfg)
     n = cfg.n_joints
     qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
-    u = np.zeros((runs, n))
-    sq = np.zeros((runs, n))
-    alive = np.ones(runs, dtype=bool)
+    sq = np.zeros((plant.runs, n))
+    alive = np.ones(plant.runs, dtype=bool)
     steps = round(duration / dt) + 1
-    for k in range(steps):
-        t = k * dt
-        traj.sample_into(t, qd, dqd, ddqd)
-        q, dq = sim.q, sim.dq
-        e = q - qd
-        with np.errstate(invalid="ignore"):
+    # A diverging run turns NaN/inf without disturbing the others; it is caught below.
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        for k in range(steps):
+            t = k * dt
+            traj.sample_into(t, qd, dqd, ddqd)
+            q, dq = sim.q, sim.dq
+            e = q - qd
             alive &= np.all(np.abs(e) < bound, axis=1)
-        sq += np.where(alive[:, None], e * e, 0.0)
-        for r in np.flatnonzero(alive):
-            try:
-                u[r] = ctrls[r].step(t, q[r], dq[r], qd, dqd, ddqd)
-            except ValueError:
-                alive[r] = False
-        u[~alive] = 0.0  # a dead run coasts without input; its result is discarded
-        sim.step(dt, u)
-        if progress is not None and k % 500 == 0:
-            progress(k / steps)
+            sq += np.where(alive[:, None], e * e, 0.0)
+            u = ctrl.step(t, q, dq, qd, dqd, ddqd)
+            alive &= np.isfinite(u).all(axis=1)
+            u[~alive] = 0.0  # a dead run coasts without input; its result is discarded
+            sim.step(dt, u)
+            if progress is not None and k % 500 == 0:
+                progress(k / steps)
     if progress is not None:
         progress(1.0)
-    rmse = np.sqrt(sq / steps)
-    rmse[~alive] = math.nan
-    return BatchResult(controller=name, rmse=rmse, diverged=~alive)
+    return np.sqrt(sq / steps), alive

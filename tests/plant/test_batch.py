@@ -54,3 +54,8 @@ def test_a_diverged_run_does_not_spoil_the_others(cfg):
 def test_run_count_is_checked(cfg):
     with pytest.raises(ValueError):
         BatchPlant(cfg.machine, cfg.plant, runs=0)
+
+
+def test_rows_must_select_some_runs(cfg):
+    with pytest.raises(ValueError, match="select none"):
+        BatchPlant(cfg.machine, cfg.plant, runs=4, rows=slice(4, 8))

@@ -1,5 +1,7 @@
 """The in-process run driver: initial state, the hardware model, saturation accounting."""
 
+import itertools
+
 import numpy as np
 
 from umac_ctrl.config import override
@@ -37,3 +39,32 @@ def test_batch_rmse_per_run(cfg):
     assert len(np.unique(res.rmse[:, 0])) == 4  # the runs really differ
     again = simulate_batch(cfg, "ftstsmc", runs=4, duration=0.3, seed=1)
     np.testing.assert_array_equal(res.rmse, again.rmse)
+
+
+def test_study_parts_depend_on_the_run_count_only():
+    from umac_ctrl.simulation import MAX_PART, study_parts
+
+    assert study_parts(1) == [slice(0, 1)]
+    assert study_parts(64) == [slice(0, 32), slice(32, 64)]
+    parts = study_parts(3 * MAX_PART + 1)
+    assert len(parts) == 4 and parts[0].start == 0 and parts[-1].stop == 3 * MAX_PART + 1
+    assert all(a.stop == b.start for a, b in itertools.pairwise(parts))
+
+
+def test_batch_gives_the_same_numbers_in_one_process_or_two(cfg):
+    one = simulate_batch(cfg, "iftstsmc", runs=6, duration=0.2, seed=5, workers=1)
+    two = simulate_batch(cfg, "iftstsmc", runs=6, duration=0.2, seed=5, workers=2)
+    np.testing.assert_array_equal(one.rmse, two.rmse)
+    np.testing.assert_array_equal(one.diverged, two.diverged)
+
+
+def test_a_part_keeps_the_parameters_its_runs_have_in_the_whole_study(cfg):
+    from hil_sim.batch import BatchPlant
+
+    plant = BatchPlant(cfg.machine, cfg.plant, 4, seed=2, rows=slice(1, 3))
+    full = BatchPlant(cfg.machine, cfg.plant, 4, seed=2)
+    assert plant.runs == 2
+    np.testing.assert_array_equal(plant.load_factor, full.load_factor[1:3])
+    np.testing.assert_array_equal(plant.friction_factor, full.friction_factor[1:3])
+    np.testing.assert_array_equal(np.array(plant.disturbance.values(0.7)[0]),
+                                  np.array(full.disturbance.values(0.7)[0])[1:3])
