@@ -14,11 +14,13 @@ where every argument is an array of runs.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from umac_ctrl.control.elementwise import libm_cos, libm_sin
 
 N_SIDE = 3
 N_JOINTS = 6
@@ -189,7 +191,7 @@ def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[.
         m11 = (
             p.m_joint
             + mp * (a11 * a11 + a21 * a21)
-            + q1_ * (a11 * a11 + (a21 - 1.0) ** 2)
+            + q1_ * (a11 * a11 + (a21 - 1.0) * (a21 - 1.0))
             + q2_ * (a11 * a11 + a21 * a21)
             + i1 * w11 * w11
             + i2 * w21 * w21
@@ -205,7 +207,7 @@ def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[.
             p.m_joint
             + mp * (a12 * a12 + a22 * a22)
             + q1_ * (a12 * a12 + a22 * a22)
-            + q2_ * (a12 * a12 + (a22 - 1.0) ** 2)
+            + q2_ * (a12 * a12 + (a22 - 1.0) * (a22 - 1.0))
             + i1 * w12 * w12
             + i2 * w22 * w22
         )
@@ -247,6 +249,9 @@ side_terms = make_side_kernel(math.sqrt, math.sin, math.cos)
 side_terms_array = make_side_kernel(np.sqrt, np.sin, np.cos)
 """The numpy instantiation: every argument and result an array of runs."""
 
+side_terms_exact = make_side_kernel(np.sqrt, libm_sin, libm_cos)
+"""Arrays with bit for bit the results of ``side_terms`` element by element."""
+
 
 def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
     """Solve the symmetric 3×3 system M x = r by cofactors (floats or arrays of runs)."""
@@ -267,8 +272,9 @@ def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
 class NominalModel:
     """The controller's model M̂(q), bias(q, q̇) = Ĉq̇ + Ĝ of all six joints.
 
-    Two identical sides, no coupling, no friction, no bath, no model error. ``mass_bias``
-    gives both from one evaluation of each side; ``batch_mass_times`` does so for many runs.
+    Two identical sides, no coupling, no friction, no bath, no model error. ``mass_bias`` and
+    ``mass_times`` take everything from one evaluation of each side; ``batch_mass_times``
+    does so for many states at once.
     """
 
     n = N_JOINTS
@@ -284,6 +290,16 @@ class NominalModel:
     def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Ĉ(q, q̇)q̇ + Ĝ(q), shape (6,)."""
         return self.mass_bias(q, dq)[1]
+
+    def mass_times(self, q: Sequence[float], dq: Sequence[float],
+                   v: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(M̂(q)·v, bias(q, q̇)) as six floats each, for six floats each (the step's path)."""
+        p = self.params
+        left = side_terms(p, q[0], q[1], q[2], dq[0], dq[1], dq[2])
+        right = side_terms(p, q[3], q[4], q[5], dq[3], dq[4], dq[5])
+        ml, bl = _block_times(left, v[0], v[1], v[2])
+        mr, br = _block_times(right, v[3], v[4], v[5])
+        return ml + mr, bl + br
 
     def mass_bias(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M̂(q) of shape (6, 6), bias(q, q̇) of shape (6,))."""
@@ -306,20 +322,27 @@ class NominalModel:
         )
         return mass, np.array((a1, a2, a3, b1, b2, b3))
 
-    def batch_mass_times(self, q: np.ndarray, dq: np.ndarray,
-                         v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M̂(q)·v, bias(q, q̇)) of many runs, each of shape (R, 6), for arrays of shape (R, 6).
+    def batch_mass_times(self, q: np.ndarray, dq: np.ndarray, v: np.ndarray,
+                         exact: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(M̂(q)·v, bias(q, q̇)) of K states, each of shape (K, 6), for arrays of shape (K, 6).
 
-        Both sides go through one array evaluation of the kernel: the left side's R runs
-        followed by the right side's; M̂·v is taken block by block.
+        Both sides go through one array evaluation of the kernel: the left side's K states
+        followed by the right side's. ``exact`` gives bit for bit what :meth:`mass_times`
+        gives state by state (libm's sin and cos, at some cost).
         """
         runs = q.shape[0]
-        m11, m12, m13, m22, m23, m33, b1, b2, b3 = side_terms_array(
-            self.params, *_by_side(q), *_by_side(dq))[:9]
-        v1, v2, v3 = _by_side(v)
-        mv = (m11 * v1 + m12 * v2 + m13 * v3, m12 * v1 + m22 * v2 + m23 * v3,
-              m13 * v1 + m23 * v2 + m33 * v3)
-        return _by_run(mv, runs), _by_run((b1, b2, b3), runs)
+        kernel = side_terms_exact if exact else side_terms_array
+        terms = kernel(self.params, *_by_side(q), *_by_side(dq))
+        mv, bias = _block_times(terms, *_by_side(v))
+        return _by_run(mv, runs), _by_run(bias, runs)
+
+
+def _block_times(terms: SideTerms, v1: Any, v2: Any, v3: Any) -> tuple[tuple, tuple]:
+    """(M·v, bias) of one side from its kernel terms (floats or arrays alike)."""
+    m11, m12, m13, m22, m23, m33, b1, b2, b3 = terms[:9]
+    mv = (m11 * v1 + m12 * v2 + m13 * v3, m12 * v1 + m22 * v2 + m23 * v3,
+          m13 * v1 + m23 * v2 + m33 * v3)
+    return mv, (b1, b2, b3)
 
 
 def _by_side(x: np.ndarray) -> np.ndarray:

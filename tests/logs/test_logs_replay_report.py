@@ -36,6 +36,19 @@ def test_replay_is_bit_identical(runs, capsys):
         assert out["first_difference"] is None and not out["counterfactual"]
         assert out["cycles"] == CYCLES and out["controller"] == log.run["controller"]
         assert [j["name"] for j in out["joints"]] == NAMES
+        assert out["method"] == "sequence"  # all cycles at once reproduced the log
+
+
+def test_a_difference_is_judged_by_stepping_cycle_by_cycle(tmp_path):
+    from umac_ctrl.logs.replay import replay
+
+    path = tmp_path / "run.mcap"
+    log = _run(path)
+    log.control["u_raw"][700, 2] += 1e-9  # as if the logged output had come out otherwise
+    result = replay(log)
+    assert result.method == "steps" and not result.identical
+    assert result.first_difference.cycle == 700 and result.first_difference.field == "u_raw"
+    assert result.max_abs_deviation == pytest.approx(1e-9, rel=1e-3)
 
 
 def test_replay_goes_on_past_cycles_the_scheduler_skipped(tmp_path, capsys):

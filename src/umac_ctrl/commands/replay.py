@@ -39,9 +39,10 @@ def run(args: argparse.Namespace) -> int:
             "diverged": diverged, **result.to_json()}))
         return EXIT_OK if ok else EXIT_FAILED
     speed = result.to_json()["speed_x"]
-    print(f"{log.path}: replayed {result.cycles} cycles of {result.controller} "
+    how = "all at once" if result.method == "sequence" else "cycle by cycle"
+    print(f"{log.path}: replayed {result.cycles} cycles of {result.controller} {how} "
           f"in {result.replay_s:.3f} s ({speed:.0f}x real time)" if speed else
-          f"{log.path}: replayed {result.cycles} cycles of {result.controller}")
+          f"{log.path}: replayed {result.cycles} cycles of {result.controller} {how}")
     if result.counterfactual:
         print(f"open-loop counterfactual: the logged measurements of the {result.logged_controller}"
               " run are fed to this controller; the plant did not react to its outputs")

@@ -3,13 +3,16 @@
 A law subclasses :class:`Controller` and implements ``_law`` (per-joint v from the errors,
 advancing its own state after using it) plus its state accessors. The hot path converts the
 (n,) inputs to Python floats once, because per-joint scalar math is far cheaper than numpy
-on arrays this small; numpy is used for the (n, n) product M̂·v only. Each law writes its
-per-joint formula once (see ``elementwise``) and also steps it on arrays of many runs
-(``_batch_state`` / ``_batch_law``), which :class:`~umac_ctrl.control.batch.BatchController`
-uses for Monte Carlo.
+on arrays this small. Each law writes its per-joint formula once (see ``elementwise``) and
+evaluates it three ways: per joint on floats (``_law``, the step), on arrays of many runs
+(``_batch_state`` / ``_batch_law``, which :class:`~umac_ctrl.control.batch.BatchController`
+uses for Monte Carlo), and on a whole recorded sequence of inputs at once, bit for bit as
+the steps would (``_sequence_law``, for :meth:`Controller.sequence` and so for replay).
 
-A model may offer ``mass_bias(q, dq) -> (M̂, bias)``: the step then takes both from one
-evaluation of the geometry instead of two.
+A model may offer ``mass_times(q, dq, v) -> (M̂·v, bias)`` on floats: the step then takes
+both from one evaluation of the geometry; and ``batch_mass_times(q, dq, v, exact=...)`` on
+arrays of shape (K, n), which ``sequence`` needs (with ``exact=True``, bit for bit what
+``mass_times`` gives row by row).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ class NonFiniteInput(ValueError):
     """A controller input (q, q̇ or a reference) is NaN or infinite."""
 
 
+TERM_NAMES = ("s", "w", "fhat", "a_eq", "wnorm")
+
+
 @dataclass
 class Terms:
     """The last step's internal terms, one value per joint, overwritten in place by each step.
@@ -46,7 +52,7 @@ class Terms:
     wnorm: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        for name in ("s", "w", "fhat", "a_eq", "wnorm"):
+        for name in TERM_NAMES:
             setattr(self, name, np.zeros(self.n))
 
     def clear(self) -> None:
@@ -77,8 +83,7 @@ class Controller(ABC):
         self._shape = (self.n,)
         self._g, self.gains = resolve(self.name, self.PARAMS, gains, self.n)
         self.terms = Terms(self.n)
-        self._v = np.zeros(self.n)
-        self._mass_bias = getattr(model, "mass_bias", None) or _separately(model)
+        self._mass_times = getattr(model, "mass_times", None) or _via_mass(model)
         self._rows: list[tuple] = []
         self._cols: tuple[np.ndarray, ...] = ()
 
@@ -102,13 +107,35 @@ class Controller(ABC):
         # Any NaN/inf among the inputs makes this sum non-finite; only then look closer.
         if not math.isfinite(sum(e) + sum(de) + sum(ddq)):
             _check_finite(q=q, dq=dq, q_ref=q_ref, dq_ref=dq_ref, ddq_ref=ddq_ref)
-        self._v[:] = self._law(q, dq, e, de, ddq)
-        mass, bias = self._mass_bias(q, dq)
-        mv = mass.dot(self._v)
-        if self._use_bias:
-            return bias - mv
-        np.negative(mv, out=mv)
-        return mv
+        mv, bias = self._mass_times(ql, dql, self._law(q, dq, e, de, ddq))
+        return np.subtract(bias, mv) if self._use_bias else np.negative(mv)
+
+    def sequence(self, q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray,
+                 ddq_ref: np.ndarray) -> dict[str, np.ndarray] | None:
+        """What K steps over recorded inputs (arrays of shape (K, n)) would return, at once.
+
+        Starts from the current state and leaves it unchanged. Gives bit for bit the outputs
+        of the K calls of :meth:`step`: ``"u"`` and the terms ``"s"``, ``"w"``, ``"fhat"``,
+        ``"a_eq"``, ``"wnorm"``, each (K, n). None where there is no exact whole-sequence
+        form (leakage or projection in the RBF update, a model without ``batch_mass_times``,
+        non-finite inputs): then step through.
+        """
+        batch_mass_times = getattr(self._model, "batch_mass_times", None)
+        arrays = [np.asarray(a, dtype=float) for a in (q, dq, q_ref, dq_ref, ddq_ref)]
+        shape = arrays[0].shape
+        if (batch_mass_times is None or len(shape) != 2 or shape[1] != self.n
+                or any(a.shape != shape or not np.isfinite(a).all() for a in arrays)):
+            return None
+        q, dq, q_ref, dq_ref, ddq_ref = arrays
+        found = self._sequence_law(q, dq, q - q_ref, dq - dq_ref, ddq_ref)
+        if found is None:
+            return None
+        v, terms = found
+        mv, bias = batch_mass_times(q, dq, v, exact=True)
+        zeros = np.zeros(shape)
+        out = {name: terms.get(name, zeros) for name in TERM_NAMES}
+        out["u"] = bias - mv if self._use_bias else -mv
+        return out
 
     def _vec(self, x: Any, name: str) -> np.ndarray:
         if type(x) is np.ndarray and x.shape == self._shape:
@@ -134,6 +161,12 @@ class Controller(ABC):
     def _batch_law(self, state: dict[str, Any], q: np.ndarray, dq: np.ndarray, e: np.ndarray,
                    de: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """``_law`` for (runs, n) arrays: v of every run; advances ``state`` (no terms)."""
+
+    @abstractmethod
+    def _sequence_law(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray,
+                      ddq: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+        """``_law`` for K successive steps ((K, n) arrays) from the current state, bit for bit:
+        (v, the law's terms by name), or None if there is no exact whole-sequence form."""
 
     def reset(self) -> None:
         """Back to the initial state (w = 0, Ŵ = Ŵ₀) with zero terms."""
@@ -162,11 +195,14 @@ class Controller(ABC):
         return f"<{type(self).__name__} {self.name} n={self.n} dt={self.dt}>"
 
 
-def _separately(model: DynamicsModel):
-    def mass_bias(q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return model.mass(q), model.bias(q, dq)
+def _via_mass(model: DynamicsModel):
+    """``mass_times`` of a model that has only the contract's mass(q) and bias(q, dq)."""
 
-    return mass_bias
+    def mass_times(q: list[float], dq: list[float], v: list[float]):
+        qa, dqa = np.array(q), np.array(dq)
+        return model.mass(qa).dot(v), model.bias(qa, dqa)
+
+    return mass_times
 
 
 def _check_finite(**arrays: np.ndarray) -> None:

@@ -7,15 +7,15 @@ from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
 from umac_ctrl.control.base import Controller
-from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
+from umac_ctrl.control.elementwise import ARRAY, EXACT, SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
 
 
 def ftsmc_joint(e, de, ddq, lam, gamma, eta, ks, eps, ops: Ops) -> tuple:
     """(v, s, a_eq) of one joint (floats) or of many (arrays); sig^γ(0) = 0 as γ > 0."""
     ae = abs(e)
-    s = de + lam * ops.copysign(ae**gamma, e)
-    a_eq = lam * gamma * ops.maximum(ae, eps) ** (gamma - 1.0) * de
+    s = de + lam * ops.copysign(ops.pow(ae, gamma), e)
+    a_eq = lam * gamma * ops.pow(ops.maximum(ae, eps), gamma - 1.0) * de
     return -ddq + a_eq + eta * ops.sign(s) + ks * s, s, a_eq
 
 
@@ -49,3 +49,7 @@ class Ftsmc(Controller):
 
     def _batch_law(self, state, q, dq, e, de, ddq):
         return ftsmc_joint(e, de, ddq, *self._cols, ARRAY)[0]
+
+    def _sequence_law(self, q, dq, e, de, ddq):
+        v, s, a_eq = ftsmc_joint(e, de, ddq, *self._cols, EXACT)
+        return v, {"s": s, "a_eq": a_eq}

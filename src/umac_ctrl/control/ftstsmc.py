@@ -6,19 +6,23 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
-from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
+from umac_ctrl.control.elementwise import ARRAY, EXACT, SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
 
 W_LAWS = ("paper", "uniform")
 
 
-def ftstsmc_joint(e, de, ddq, w, k1, k2, k3, k4, rho, alpha, beta, eps, uniform: bool,
+def ftstsmc_joint(e, de, ddq, k1, k2, k3, k4, rho, alpha, beta, eps, uniform: bool,
                   ops: Ops) -> tuple:
-    """(v, s, a_eq, ẇ) of one joint (floats) or of many (arrays)."""
+    """(v + w, s, a_eq, ẇ) of one joint (floats) or of many (arrays).
+
+    The state w enters v last (v = returned − w), so that a whole sequence of steps can be
+    taken at once once w is known.
+    """
     s, a_eq = fixed_time_surface(e, de, alpha, beta, eps, ops)
     half, three_half, wdot = super_twisting(s, k2, k4, uniform, ops)
-    return -ddq + a_eq + rho * ops.sign(s) + k1 * half + k3 * three_half - w, s, a_eq, wdot
+    return -ddq + a_eq + rho * ops.sign(s) + k1 * half + k3 * three_half, s, a_eq, wdot
 
 
 class Ftstsmc(TwistingController):
@@ -51,8 +55,8 @@ class Ftstsmc(TwistingController):
         dt, uniform = self.dt, self._uniform
         v, s_k, a_k, w_next = [], [], [], []
         for ei, dei, ddi, wi, row in zip(e, de, ddq, self._w, self._rows, strict=True):
-            vi, s, a_eq, wdot = ftstsmc_joint(ei, dei, ddi, wi, *row, uniform, SCALAR)
-            v.append(vi)
+            x, s, a_eq, wdot = ftstsmc_joint(ei, dei, ddi, *row, uniform, SCALAR)
+            v.append(x - wi)
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
@@ -60,6 +64,12 @@ class Ftstsmc(TwistingController):
         return v
 
     def _batch_law(self, state, q, dq, e, de, ddq):
-        v, _, _, wdot = ftstsmc_joint(e, de, ddq, state["w"], *self._cols, self._uniform, ARRAY)
+        x, _, _, wdot = ftstsmc_joint(e, de, ddq, *self._cols, self._uniform, ARRAY)
+        v = x - state["w"]
         state["w"] = state["w"] + self.dt * wdot
         return v
+
+    def _sequence_law(self, q, dq, e, de, ddq):
+        x, s, a_eq, wdot = ftstsmc_joint(e, de, ddq, *self._cols, self._uniform, EXACT)
+        w = self._w_sequence(wdot)
+        return x - w, {"s": s, "a_eq": a_eq, "w": w}

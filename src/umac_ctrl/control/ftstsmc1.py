@@ -6,17 +6,17 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from umac_ctrl.control import gains as g
-from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
+from umac_ctrl.control.elementwise import ARRAY, EXACT, SCALAR, Ops
 from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.supertwist import TwistingController, super_twisting
 
 
-def ftstsmc1_joint(e, de, ddq, w, c, k1, k2, k3, k4, ops: Ops) -> tuple:
-    """(v, s, a_eq, ẇ) of one joint (floats) or of many (arrays)."""
+def ftstsmc1_joint(e, de, ddq, c, k1, k2, k3, k4, ops: Ops) -> tuple:
+    """(v + w, s, a_eq, ẇ) of one joint (floats) or of many (arrays); w enters v last."""
     s = de + c * e
     a_eq = c * de
     half, three_half, wdot = super_twisting(s, k2, k4, True, ops)
-    return -ddq + a_eq + k1 * half + k3 * three_half - w, s, a_eq, wdot
+    return -ddq + a_eq + k1 * half + k3 * three_half, s, a_eq, wdot
 
 
 class Ftstsmc1(TwistingController):
@@ -44,8 +44,8 @@ class Ftstsmc1(TwistingController):
         dt = self.dt
         v, s_k, a_k, w_next = [], [], [], []
         for ei, dei, ddi, wi, row in zip(e, de, ddq, self._w, self._rows, strict=True):
-            vi, s, a_eq, wdot = ftstsmc1_joint(ei, dei, ddi, wi, *row, SCALAR)
-            v.append(vi)
+            x, s, a_eq, wdot = ftstsmc1_joint(ei, dei, ddi, *row, SCALAR)
+            v.append(x - wi)
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
@@ -53,6 +53,12 @@ class Ftstsmc1(TwistingController):
         return v
 
     def _batch_law(self, state, q, dq, e, de, ddq):
-        v, _, _, wdot = ftstsmc1_joint(e, de, ddq, state["w"], *self._cols, ARRAY)
+        x, _, _, wdot = ftstsmc1_joint(e, de, ddq, *self._cols, ARRAY)
+        v = x - state["w"]
         state["w"] = state["w"] + self.dt * wdot
         return v
+
+    def _sequence_law(self, q, dq, e, de, ddq):
+        x, s, a_eq, wdot = ftstsmc1_joint(e, de, ddq, *self._cols, EXACT)
+        w = self._w_sequence(wdot)
+        return x - w, {"s": s, "a_eq": a_eq, "w": w}

@@ -8,20 +8,24 @@ from typing import Any, ClassVar
 import numpy as np
 
 from umac_ctrl.control import gains as g
-from umac_ctrl.control.elementwise import ARRAY, SCALAR, Ops
+from umac_ctrl.control.elementwise import ARRAY, EXACT, SCALAR, Ops
 from umac_ctrl.control.ftstsmc import W_LAWS
 from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.rbf import RbfNetworks, default_centres
 from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
 
 
-def iftstsmc_joint(e, de, ddq, w, fhat, k1, k2, k3, k4, alpha, beta, eps, rate, uniform: bool,
+def iftstsmc_joint(e, de, ddq, k1, k2, k3, k4, alpha, beta, eps, rate, uniform: bool,
                    paper: bool, ops: Ops) -> tuple:
-    """(v, s, a_eq, ẇ, dt·(Ŵ̇ coefficient)) of one joint (floats) or of many (arrays)."""
+    """(v + w − f̂, s, a_eq, ẇ, dt·(Ŵ̇ coefficient)) of one joint (floats) or many (arrays).
+
+    The states enter v last (v = returned − w + f̂), so that a whole sequence of steps can be
+    taken at once once they are known.
+    """
     s, a_eq = fixed_time_surface(e, de, alpha, beta, eps, ops)
     half, three_half, wdot = super_twisting(s, k2, k4, uniform, ops)
-    v = fhat - ddq + a_eq + k1 * half + k3 * three_half - w
-    return v, s, a_eq, wdot, rate * (s * abs(s)) if paper else rate * s
+    x = -ddq + a_eq + k1 * half + k3 * three_half
+    return x, s, a_eq, wdot, rate * (s * abs(s)) if paper else rate * s
 
 
 class Iftstsmc(TwistingController):
@@ -89,9 +93,8 @@ class Iftstsmc(TwistingController):
         fhat = self._rbf.activate(q, dq).tolist()
         v, s_k, a_k, w_next, coef = [], [], [], [], []
         for ei, dei, ddi, wi, fi, row in zip(e, de, ddq, self._w, fhat, self._rows, strict=True):
-            vi, s, a_eq, wdot, ci = iftstsmc_joint(ei, dei, ddi, wi, fi, *row, uniform, paper,
-                                                   SCALAR)
-            v.append(vi)
+            x, s, a_eq, wdot, ci = iftstsmc_joint(ei, dei, ddi, *row, uniform, paper, SCALAR)
+            v.append(x - wi + fi)
             s_k.append(s)
             a_k.append(a_eq)
             w_next.append(wi + dt * wdot)
@@ -109,11 +112,24 @@ class Iftstsmc(TwistingController):
 
     def _batch_law(self, state, q, dq, e, de, ddq):
         rbf = state["rbf"]
-        v, _, _, wdot, coef = iftstsmc_joint(e, de, ddq, state["w"], rbf.activate(q, dq),
-                                             *self._cols, self._uniform, self._paper_adapt, ARRAY)
+        x, _, _, wdot, coef = iftstsmc_joint(e, de, ddq, *self._cols, self._uniform,
+                                             self._paper_adapt, ARRAY)
+        v = x - state["w"] + rbf.activate(q, dq)
         state["w"] = state["w"] + self.dt * wdot
         rbf.adapt(coef, self._leak, self._w_max)
         return v
+
+    def _sequence_law(self, q, dq, e, de, ddq):
+        if self._leak is not None:
+            return None  # leakage makes each Ŵ step depend on Ŵ itself: no running sum
+        x, s, a_eq, wdot, coef = iftstsmc_joint(e, de, ddq, *self._cols, self._uniform,
+                                                self._paper_adapt, EXACT)
+        found = self._rbf.sequence(q, dq, coef, self._w_max)
+        if found is None:
+            return None
+        fhat, wnorm = found
+        w = self._w_sequence(wdot)
+        return x - w + fhat, {"s": s, "a_eq": a_eq, "w": w, "fhat": fhat, "wnorm": wnorm}
 
     def reset(self) -> None:
         """w = 0, Ŵ = Ŵ₀ and zero terms."""

@@ -40,7 +40,12 @@ class IdentityModel:
         """Zeros (read-only)."""
         return self._bias
 
-    def batch_mass_times(self, q: np.ndarray, dq: np.ndarray,
-                         v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(v, zeros) for arrays of many runs (see ``control.batch``)."""
+    def mass_times(self, q: list[float], dq: list[float],
+                   v: list[float]) -> tuple[list[float], np.ndarray]:
+        """(v, zeros): M̂·v and the bias on the step's path."""
+        return v, self._bias
+
+    def batch_mass_times(self, q: np.ndarray, dq: np.ndarray, v: np.ndarray,
+                         exact: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(v, zeros) for arrays of many states (exact in any case)."""
         return v, np.zeros_like(v)

@@ -34,3 +34,6 @@ class Pd(Controller):
 
     def _batch_law(self, state, q, dq, e, de, ddq):
         return pd_joint(e, de, ddq, *self._cols)
+
+    def _sequence_law(self, q, dq, e, de, ddq):
+        return pd_joint(e, de, ddq, *self._cols), {}

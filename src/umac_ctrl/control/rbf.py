@@ -7,6 +7,7 @@ code serves a batch of independent runs: weights of shape (runs, n, m), inputs (
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -35,12 +36,16 @@ class RbfNetworks:
         self._q_center, self._q_span, self._v_span = q_center, q_span, v_span
         self.w0 = w0.copy()
         self.weights = w0.copy()
-        self.h = np.zeros(w0.shape)
-        self._z0, self._z1 = np.zeros(w0.shape[:-1]), np.zeros(w0.shape[:-1])
+        self._allocate(w0.shape)
+
+    def _allocate(self, shape: tuple[int, ...]) -> None:
+        """The work buffers for weights of ``shape``."""
+        self.h = np.zeros(shape)
+        self._z0, self._z1 = np.zeros(shape[:-1]), np.zeros(shape[:-1])
         self._z0_col, self._z1_col = self._z0[..., None], self._z1[..., None]  # broadcast views
-        self._d = np.zeros(w0.shape)
-        self._tmp = np.zeros(w0.shape)
-        self._coef = np.zeros((*w0.shape[:-1], 1))
+        self._d = np.zeros(shape)
+        self._tmp = np.zeros(shape)
+        self._coef = np.zeros((*shape[:-1], 1))
 
     def activate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Fill ``h`` for the state (q, q̇) and return f̂ per joint (a new array)."""
@@ -57,6 +62,31 @@ class RbfNetworks:
         np.exp(d, out=h)
         np.multiply(self.weights, h, out=tmp)
         return tmp.dot(self._ones)
+
+    def sequence(self, q: np.ndarray, dq: np.ndarray, coef: np.ndarray,
+                 w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """f̂ and ‖Ŵ‖ (each (K, n)) at each of K successive activate/adapt steps without
+        leakage, bit for bit as those steps give them; the weights stay as they are.
+
+        ``coef`` (K, n) holds each step's coefficients. None if a step's projection would act.
+        """
+        run = copy.copy(self)
+        shaped = (len(q), *self.weights.shape)
+        run._allocate(shaped)
+        run.weights = np.empty(shaped)
+        run.activate(q, dq)  # fills run.h, the very ufunc sequence of each step
+        # Ŵ before each step: Ŵ₀, then the running sum of the steps' increments, in order.
+        run.weights[0] = self.weights
+        np.multiply(run.h[:-1], coef[:-1, :, None], out=run.weights[1:])
+        np.add.accumulate(run.weights, axis=0, out=run.weights)
+        products, squares = run.weights * run.h, run.weights * run.weights
+        ones = self._ones
+        # Row by row: the same (n, m)·(m,) products the steps take, so the same sums.
+        fhat = np.array([p.dot(ones) for p in products])
+        norms = np.sqrt([s.dot(ones) for s in squares])
+        if (norms[1:] > w_max).any():
+            return None
+        return fhat, norms
 
     def norms(self) -> np.ndarray:
         """‖Ŵ_i‖ per joint (a new array)."""

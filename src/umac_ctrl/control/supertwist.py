@@ -26,8 +26,9 @@ def fixed_time_surface(e: Any, de: Any, alpha: Any, beta: Any, eps: Any,
     ae = abs(e)
     # Summed in the order written, like an independent evaluation of the formula would.
     # copysign at e = 0 is harmless: both powers are 0 there for α, β > 0.
-    s = de + ops.copysign(ae**alpha, e) + ops.copysign(ae**beta, e)
-    a_eq = alpha * ops.maximum(ae, eps) ** (alpha - 1.0) * de + beta * ae ** (beta - 1.0) * de
+    s = de + ops.copysign(ops.pow(ae, alpha), e) + ops.copysign(ops.pow(ae, beta), e)
+    a_eq = (alpha * ops.pow(ops.maximum(ae, eps), alpha - 1.0) * de
+            + beta * ops.pow(ae, beta - 1.0) * de)
     return s, a_eq
 
 
@@ -70,6 +71,13 @@ class TwistingController(Controller):
     def _batch_state(self, runs: int) -> dict[str, Any]:
         """{"w": zeros (runs, n)}."""
         return {"w": np.zeros((runs, self.n))}
+
+    def _w_sequence(self, wdot: np.ndarray) -> np.ndarray:
+        """w before each of K steps with rates ẇ (K, n): the forward-Euler sums, in order."""
+        terms = np.empty_like(wdot)
+        terms[0] = self._w
+        np.multiply(self.dt, wdot[:-1], out=terms[1:])
+        return np.add.accumulate(terms, axis=0)
 
     def _advance(self, s: list[float], a_eq: list[float], w_next: list[float]) -> None:
         """Publish this step's terms (w as it was before the step), then take the Euler step."""

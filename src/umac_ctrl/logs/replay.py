@@ -1,8 +1,11 @@
 """Replay: feed a log's measurements and references through a fresh controller.
 
 By default the controller is rebuilt exactly as logged (name, period, resolved gains, initial
-state, nominal model), so every output must come out bit-identical. With another controller
-or gains it is an open-loop counterfactual: the logged plant did not react to the new outputs.
+state, nominal model), so every output must come out bit-identical. It first takes all cycles
+at once (``Controller.sequence``, bit for bit what the steps give, many times faster); only if
+that does not reproduce the log, or does not apply, does it step cycle by cycle, and the steps'
+verdict is the one reported. With another controller or gains it is an open-loop
+counterfactual, always stepped: the logged plant did not react to the new outputs.
 Cycles with ``comm_fail`` set or all-NaN ``u_raw`` are skipped (the loop did not step the
 controller on them); the comparison ends at the first cycle missing from the log (a dropped
 row breaks the chain of controller states).
@@ -53,8 +56,9 @@ class ReplayResult:
     max_abs_deviation: float
     first_difference: Difference | None
     gap_at: int | None  # first cycle missing from the log, if any
-    replay_s: float  # wall time of the stepping
+    replay_s: float  # wall time of the controller's computation
     duration_s: float  # nominal time covered
+    method: str  # "sequence" (all cycles at once) or "steps" (cycle by cycle)
 
     @property
     def identical(self) -> bool:
@@ -142,6 +146,16 @@ def replay(log: RunLog, controller: str | None = None,
     gap_at = int(cycles[0] + end) if len(gaps) else None
     stepped = (lp["comm_fail"][:end] == 0) & ~np.isnan(log.control["u_raw"][:end]).all(axis=1)
     rows = np.flatnonzero(stepped)
+    if not counterfactual:
+        start = time.perf_counter()
+        found = ctrl.sequence(*(st[k][rows] for k in ("q", "dq", "q_ref", "dq_ref", "ddq_ref")))
+        elapsed = time.perf_counter() - start
+        if found is not None:
+            out = {name: found["u" if name == "u_raw" else name] for name in COMPARED}
+            result = _compare(log, ctrl.name, counterfactual, rows, out, elapsed, gap_at,
+                              "sequence")
+            if result.identical:
+                return result
     t, q, dq = st["t"], st["q"], st["dq"]
     q_ref, dq_ref, ddq_ref = st["q_ref"], st["dq_ref"], st["ddq_ref"]
     out = {name: np.empty((len(rows), log.n_joints)) for name in COMPARED}
@@ -157,11 +171,12 @@ def replay(log: RunLog, controller: str | None = None,
         for dest, src in term_out:
             dest[i] = src
     elapsed = time.perf_counter() - start
-    return _compare(log, ctrl.name, counterfactual, rows, out, elapsed, gap_at)
+    return _compare(log, ctrl.name, counterfactual, rows, out, elapsed, gap_at, "steps")
 
 
 def _compare(log: RunLog, name: str, counterfactual: bool, rows: np.ndarray,
-             out: dict[str, np.ndarray], elapsed: float, gap_at: int | None) -> ReplayResult:
+             out: dict[str, np.ndarray], elapsed: float, gap_at: int | None,
+             method: str) -> ReplayResult:
     first: tuple[int, int, str] | None = None  # (row, joint, field)
     worst = 0.0
     for field_name in COMPARED:
@@ -189,4 +204,4 @@ def _compare(log: RunLog, name: str, counterfactual: bool, rows: np.ndarray,
     return ReplayResult(controller=name, logged_controller=log.run["controller"],
                         counterfactual=counterfactual, cycles=len(rows), max_abs_deviation=worst,
                         first_difference=diff, gap_at=gap_at, replay_s=elapsed,
-                        duration_s=duration)
+                        duration_s=duration, method=method)
