@@ -228,17 +228,20 @@ def _simulate_cycle(quick: bool) -> Measurement:
 
 
 def _monte_carlo(quick: bool) -> Measurement:
-    from umac_ctrl.simulation import simulate_batch
+    from umac_ctrl.simulation import simulate_batch, study_parts
+    from umac_ctrl.trajectory import trajectory_from_config
 
     cfg = _config()
-    runs, duration = 64, 1.0 if quick else 2.0
+    runs = 64
+    duration = 2.0 if quick else trajectory_from_config(cfg).duration
     t0 = time.perf_counter_ns()
     res = simulate_batch(cfg, "iftstsmc", runs=runs, duration=duration)
     wall = (time.perf_counter_ns() - t0) * 1e-9
     factor = runs * duration / wall
     diverged = int(np.count_nonzero(res.diverged))
     return Measurement(factor, factor >= 100.0 and diverged == 0,
-                       f"{runs} runs x {duration:g} s, {diverged} diverged")
+                       f"{runs} runs x {duration:g} s in {wall:.1f} s on "
+                       f"{len(study_parts(runs))} processes, {diverged} diverged")
 
 
 def _replay(quick: bool) -> Measurement:
@@ -246,19 +249,26 @@ def _replay(quick: bool) -> Measurement:
     from umac_ctrl.logs.reader import read_log
     from umac_ctrl.logs.replay import replay
     from umac_ctrl.runtime.stepped import stepped_run
+    from umac_ctrl.trajectory import trajectory_from_config
 
-    duration = 2.0 if quick else 8.0
+    cfg = _config()
+    duration = 2.0 if quick else trajectory_from_config(cfg).duration
     with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
-        cfg = override(_config(), "logging.dir", tmp)
+        cfg = override(cfg, "logging.dir", tmp)
         path = Path(tmp) / "run.mcap"
         run = stepped_run(cfg, duration=duration, log_path=path)
         if not run.completed:
             raise Unavailable(f"the stepped run to replay did not complete: {run.stop_reason}")
-        result = replay(read_log(path))
+        t0 = time.perf_counter()
+        log = read_log(path)
+        read_s = time.perf_counter() - t0
+        result = replay(log)
     speed = result.duration_s / result.replay_s
+    whole = result.duration_s / (read_s + result.replay_s)
     return Measurement(speed, speed >= 50.0 and result.identical,
-                       f"{result.cycles} cycles, " + ("bit-identical" if result.identical
-                                                      else "NOT identical"))
+                       f"{result.cycles} cycles {result.method}, "
+                       + ("bit-identical" if result.identical else "NOT identical")
+                       + f"; with reading the log {whole:.0f}x")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -414,23 +424,37 @@ def _emulator_realtime(quick: bool) -> Measurement:
                        f"{ticks} ticks of {expected:.0f}, {missed} skipped, {lost} lost")
 
 
+def _dry_run(kind: str, seconds: float, logging: bool = True):
+    """A real-time run on an emulator process: (the run's result, its loop statistics)."""
+    from umac_ctrl.config import override
+    from umac_ctrl.runtime.session import run_session
+
+    with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
+        cfg = override(override(_config(), "logging.dir", tmp), "logging.enabled", logging)
+        proc = _emulator_process(cfg, tcp=kind == "tcp", udp=kind == "udp")
+        try:
+            result = run_session(cfg, f"{kind}://{proc.endpoints[kind]}",
+                                 expect_emulator=True, duration=seconds)
+        finally:
+            proc.stop()
+    if not result.loop:
+        raise Unavailable(f"the run never reached the loop: {result.stop_reason}")
+    return result, result.loop
+
+
+def _logging_cost(quick: bool) -> Measurement:
+    seconds = 5.0 if quick else 20.0
+    _, off = _dry_run("udp", seconds, logging=False)
+    _, on = _dry_run("udp", seconds, logging=True)
+    added = 100.0 * (on["missed_fraction"] - off["missed_fraction"])
+    return Measurement(added, added <= 0.1,
+                       f"missed {100 * on['missed_fraction']:.2f} % logging, "
+                       f"{100 * off['missed_fraction']:.2f} % not, of {on['cycles']} cycles")
+
+
 def _loop(kind: str) -> Callable[[bool], Measurement]:
     def run(quick: bool) -> Measurement:
-        from umac_ctrl.config import override
-        from umac_ctrl.runtime.session import run_session
-
-        seconds = 5.0 if quick else 20.0
-        with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
-            cfg = override(_config(), "logging.dir", tmp)
-            proc = _emulator_process(cfg, tcp=kind == "tcp", udp=kind == "udp")
-            try:
-                result = run_session(cfg, f"{kind}://{proc.endpoints[kind]}",
-                                     expect_emulator=True, duration=seconds)
-            finally:
-                proc.stop()
-        loop = result.loop
-        if not loop:
-            raise Unavailable(f"the run never reached the loop: {result.stop_reason}")
+        result, loop = _dry_run(kind, 5.0 if quick else 20.0)
         missed_pct = 100.0 * loop["missed_fraction"]
         p99 = loop["lateness_us"]["p99"]
         ok = result.completed and missed_pct <= 0.5 and p99 <= 200.0
@@ -468,6 +492,8 @@ FIGURES: tuple[Figure, ...] = (
            "keeps up (>= 99 % of ticks, <= 0.1 % skipped)", "% of ticks", _emulator_realtime),
     Figure("log-handoff", "log hand-off (commit)", "<= 10 us", "us", _log_handoff()),
     Figure("replay", "replay speed", ">= 50x real time", "x", _replay),
+    Figure("log-missed", "missed cycles added by logging, 1 kHz UDP dry-run",
+           "<= 0.1 points (no added misses)", "points", _logging_cost),
     Figure("loop-udp", "loop at 1 kHz over UDP: p99 lateness", "<= 200 us, missed <= 0.5 %",
            "us", _loop("udp")),
     Figure("loop-tcp", "loop at 1 kHz over TCP: p99 lateness", "<= 200 us, missed <= 0.5 %",
