@@ -1,24 +1,31 @@
-"""Reading run logs: complete files through the summary, truncated ones record by record.
+"""Reading run logs record by record, complete files and truncated ones alike.
 
 ``read_records`` gives the raw MCAP content (what ``repair`` rewrites); ``read_log`` decodes
-it into per-channel numpy arrays, events, loop statistics and metadata.
+it into per-channel numpy arrays, events, loop statistics and metadata. The mcap library
+reads the file's records; the message records inside chunks, tens of thousands a minute,
+are unpacked here with one ``struct`` call each, several times faster than the library's
+general path (which still parses a chunk's schema and channel records).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import numpy as np
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
 
 from umac_ctrl.logs import schemas
 from umac_ctrl.logs.errors import LogError
@@ -27,7 +34,10 @@ from umac_ctrl.logs.sample import JOINT_FIELDS
 MAGIC = b"\x89MCAP0\r\n"
 # What the mcap library raises on a cut or damaged tail (short read, bad length, bad zstd
 # frame, bad CRC, half a UTF-8 string).
-CUT_ERRORS = (McapError, struct.error, ValueError, EOFError, zstandard.ZstdError)
+CUT_ERRORS = (McapError, struct.error, ValueError, EOFError, zstandard.ZstdError,
+              RuntimeError)
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 
 
 @dataclass
@@ -51,48 +61,88 @@ def read_records(path: str | os.PathLike[str]) -> Records:
             if fh.read(len(MAGIC)) != MAGIC:
                 raise LogError(f"{path}: not an MCAP file")
             fh.seek(-len(MAGIC), os.SEEK_END)
-            if fh.read(len(MAGIC)) == MAGIC:
-                fh.seek(0)
-                records = _read_indexed(fh)
-                if records is not None:
-                    return records
+            complete = fh.read(len(MAGIC)) == MAGIC and _has_summary(fh)
             fh.seek(0)
-            return _read_stream(fh)
+            records = _read_stream(fh)
+            records.complete = complete and records.cut_at is None
+            return records
     except OSError as exc:
         raise LogError(f"{path}: cannot read: {exc.strerror or exc}") from exc
 
 
-def _read_indexed(fh) -> Records | None:
+def _has_summary(fh) -> bool:
+    """Whether the file ends in a valid summary section (a writer that finished)."""
     try:
-        reader = make_reader(fh)
-        summary = reader.get_summary()
-        if summary is None:
-            return None
-        records = Records(complete=True, schemas=dict(summary.schemas),
-                          channels=dict(summary.channels))
-        records.messages = [m for _, _, m in reader.iter_messages(log_time_order=False)]
-        records.metadata = list(reader.iter_metadata())
-        records.attachments = list(reader.iter_attachments())
-        return records
+        fh.seek(0)
+        return make_reader(fh).get_summary() is not None
     except CUT_ERRORS:
-        return None  # a damaged summary: the record-by-record path salvages what it can
+        return False
 
 
 def _read_stream(fh) -> Records:
+    """Every record up to the footer or to where the file stops being readable."""
     records = Records(complete=False)
     size = os.fstat(fh.fileno()).st_size
-    stream = StreamReader(fh, emit_chunks=True, record_size_limit=size)
-    offset = 0
+    offset = fh.seek(len(MAGIC))
     try:
-        for record in stream.records:
-            if isinstance(record, Chunk):
-                _add(records, breakup_chunk(record, validate_crc=True))
-            else:
-                _add(records, [record])
-            offset = fh.tell()
+        while True:
+            head = fh.read(_RECORD_HEAD.size)
+            if len(head) < _RECORD_HEAD.size:
+                raise EOFError("the file ends inside a record header")
+            opcode, length = _RECORD_HEAD.unpack(head)
+            if opcode == Opcode.FOOTER:
+                break
+            if length > size - offset - _RECORD_HEAD.size:
+                raise EOFError("a record runs past the end of the file")
+            body = fh.read(length)
+            kind = _RECORDS.get(opcode)
+            if kind is Chunk:
+                _add(records, _chunk_records(Chunk.read(ReadDataStream(io.BytesIO(body)))))
+            elif kind is Message:
+                _add(records, [Message.read(ReadDataStream(io.BytesIO(body)), length)])
+            elif kind is not None:
+                _add(records, [kind.read(ReadDataStream(io.BytesIO(body)))])
+            # Indexes, statistics and the like only summarise what was read already.
+            offset += _RECORD_HEAD.size + length
     except CUT_ERRORS:
         records.cut_at = offset
     return records
+
+
+_RECORDS = {Opcode.CHUNK: Chunk, Opcode.MESSAGE: Message, Opcode.SCHEMA: Schema,
+            Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment}
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The records of a chunk, its CRC checked (a mismatch raises ValueError)."""
+    if chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(chunk.data,
+                                                       max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ValueError("chunk CRC mismatch")
+    out: list = []
+    pos, end = 0, len(data)
+    while pos < end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        pos += _RECORD_HEAD.size
+        if pos + length > end:
+            raise ValueError("a chunk record runs past the chunk")
+        if opcode == Opcode.MESSAGE:
+            channel, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, pos)
+            out.append(Message(channel_id=channel, sequence=sequence, log_time=log_time,
+                               publish_time=publish_time,
+                               data=data[pos + _MESSAGE_HEAD.size:pos + length]))
+        elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+            stream = ReadDataStream(io.BytesIO(data[pos:pos + length]))
+            out.append((Channel if opcode == Opcode.CHANNEL else Schema).read(stream))
+        pos += length
+    return out
 
 
 def _add(records: Records, items) -> None:
