@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 
-from umac_ctrl.control.metrics import tracking_metrics
 from umac_ctrl.errors import UsageError
 from umac_ctrl.pmac import commands
 from umac_ctrl.pmac.errors import PmacCommError, PmacError
@@ -42,6 +41,7 @@ from umac_ctrl.runtime.realtime import RealtimeOptions, RealtimeSetup, apply_rea
 from umac_ctrl.runtime.scheduler import Scheduler
 from umac_ctrl.runtime.stats import LoopStats
 from umac_ctrl.runtime.supervisor import Abort, Supervisor
+from umac_ctrl.runtime.tracking import RunningMetrics
 
 EMULATED_MARK = "EMULATED"
 # First motor status word (PMAC.md / Turbo Software Reference): amplifier enabled, open loop.
@@ -146,10 +146,9 @@ class ControlService:
         self.identity = ""
         self.cycle: ControlCycle | None = None
         self._rt = RealtimeSetup()
-        n_max = round(self.duration * cfg.loop.rate_hz) + 1
-        self._t_hist = np.zeros(n_max)
-        self._e_hist = np.zeros((n_max, len(joints)))
-        self._n_hist = 0
+        tr = cfg.trajectory
+        self.tracking = RunningMetrics(self.names, tr.t_ss, tuple(tr.tank_window),
+                                       tr.convergence_threshold)
 
     # ------------------------------------------------------------------ lifecycle steps
 
@@ -263,6 +262,7 @@ class ControlService:
 
     def _loop(self, signals: StopSignals) -> Abort | None:
         sched, stats, sup, cyc = self.scheduler, self.stats, self.supervisor, self.cycle
+        tracking = self.tracking
         pmac, xch, clock, logger = self.pmac, self.exchange, self.clock, self.logger
         layout = logger.layout if logger is not None else None
         transport = pmac.transport
@@ -302,10 +302,7 @@ class ControlService:
                 abort = (sup.check_amps(reading.amp_enabled, motors)
                          or sup.check_echo(k, reading.echo) or cyc.control(t))
                 if abort is None:
-                    j = self._n_hist
-                    self._t_hist[j] = t
-                    self._e_hist[j] = cyc.e
-                    self._n_hist = j + 1
+                    tracking.add(t, cyc.e)
                     if cyc.saturated:
                         stats.saturated_cycles += 1
             t2 = clock.now_ns()
@@ -467,11 +464,4 @@ class ControlService:
             self.logger.event(level, text)
 
     def _metrics(self) -> list[dict]:
-        n = self._n_hist
-        if n == 0:
-            return []
-        tr = self.cfg.trajectory
-        return tracking_metrics(
-            self._t_hist[:n], self._e_hist[:n], self.names, tr.t_ss, tuple(tr.tank_window),
-            np.asarray(tr.convergence_threshold, dtype=float),
-        )
+        return self.tracking.result() if self.tracking.count else []
