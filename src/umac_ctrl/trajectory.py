@@ -158,7 +158,9 @@ class SplineTrajectory(Trajectory):
         c1 = np.diff(y, axis=0) / h - h * (2.0 * m[:-1] + m[1:]) / 6.0
         c3 = np.diff(m, axis=0) / (6.0 * h)
         self._knots = t.tolist()
-        self._coef = np.stack([y[:-1], c1, 0.5 * m[:-1], c3], axis=2).tolist()
+        # An array, not nested lists: a 30-min CSV at 200 Hz would take ~420 MB as Python
+        # floats; one segment's row becomes floats when it is sampled (about a µs).
+        self._coef = np.stack([y[:-1], c1, 0.5 * m[:-1], c3], axis=2)
         self._first = y[0].tolist()
         self._last = y[-1].tolist()
 
@@ -172,7 +174,7 @@ class SplineTrajectory(Trajectory):
             return
         i = bisect.bisect_right(knots, t) - 1
         u = t - knots[i]
-        for j, (c0, c1, c2, c3) in enumerate(self._coef[i]):
+        for j, (c0, c1, c2, c3) in enumerate(self._coef[i].tolist()):
             q_d[j] = c0 + u * (c1 + u * (c2 + u * c3))
             dq_d[j] = c1 + u * (2.0 * c2 + 3.0 * u * c3)
             ddq_d[j] = 2.0 * c2 + 6.0 * u * c3
