@@ -86,6 +86,7 @@ def test_no_sequence_where_the_update_is_not_a_running_sum():
     assert make_controller("ftstsmc", 6, model, 1e-3).sequence(*bad) is None
     assert make_controller("ftstsmc", 6, model, 1e-3).sequence(*(a[:, :3] for a in inputs)) \
         is None
+    assert make_controller("ftstsmc", 6, model, 1e-3).sequence(*(a[:0] for a in inputs)) is None
 
 
 class MassOnly:

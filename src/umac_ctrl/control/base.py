@@ -118,12 +118,12 @@ class Controller(ABC):
         of the K calls of :meth:`step`: ``"u"`` and the terms ``"s"``, ``"w"``, ``"fhat"``,
         ``"a_eq"``, ``"wnorm"``, each (K, n). None where there is no exact whole-sequence
         form (leakage or projection in the RBF update, a model without ``batch_mass_times``,
-        non-finite inputs): then step through.
+        non-finite inputs, no cycles at all): then step through.
         """
         batch_mass_times = getattr(self._model, "batch_mass_times", None)
         arrays = [np.asarray(a, dtype=float) for a in (q, dq, q_ref, dq_ref, ddq_ref)]
         shape = arrays[0].shape
-        if (batch_mass_times is None or len(shape) != 2 or shape[1] != self.n
+        if (batch_mass_times is None or len(shape) != 2 or shape[0] == 0 or shape[1] != self.n
                 or any(a.shape != shape or not np.isfinite(a).all() for a in arrays)):
             return None
         q, dq, q_ref, dq_ref, ddq_ref = arrays
