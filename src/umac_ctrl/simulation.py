@@ -198,16 +198,17 @@ class BatchResult:
     diverged: np.ndarray  # (R,) bool
 
 
-#: A Monte Carlo study runs in parts of at most this many runs, at least two parts when it has
-#: two runs or more, each part in its own process when there are cores for it. The parts
-#: depend on the run count only, never on the machine, so a seed gives the same numbers on
-#: any machine (runs in one part share its steps split at bath-entry instants).
+#: A Monte Carlo study runs in parts of at most this many runs, each part in its own process
+#: when there are cores for it. numpy's cost on arrays of tens of runs is per call, not per
+#: element, so a part of 128 runs steps almost as fast as one of 32: split only big studies.
+#: The parts depend on the run count only, never on the machine, so a seed gives the same
+#: numbers on any machine (runs in one part share its steps split at bath-entry instants).
 MAX_PART = 128
 
 
 def study_parts(runs: int) -> list[slice]:
     """The runs of each part of a ``runs``-run Monte Carlo study."""
-    count = 1 if runs < 2 else max(2, math.ceil(runs / MAX_PART))
+    count = max(1, math.ceil(runs / MAX_PART))
     edges = [round(i * runs / count) for i in range(count + 1)]
     return [slice(a, b) for a, b in itertools.pairwise(edges)]
 

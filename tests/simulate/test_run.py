@@ -45,15 +45,19 @@ def test_study_parts_depend_on_the_run_count_only():
     from umac_ctrl.simulation import MAX_PART, study_parts
 
     assert study_parts(1) == [slice(0, 1)]
-    assert study_parts(64) == [slice(0, 32), slice(32, 64)]
+    assert study_parts(64) == [slice(0, 64)]
+    assert study_parts(2 * MAX_PART) == [slice(0, MAX_PART), slice(MAX_PART, 2 * MAX_PART)]
     parts = study_parts(3 * MAX_PART + 1)
     assert len(parts) == 4 and parts[0].start == 0 and parts[-1].stop == 3 * MAX_PART + 1
     assert all(a.stop == b.start for a, b in itertools.pairwise(parts))
 
 
 def test_batch_gives_the_same_numbers_in_one_process_or_two(cfg):
-    one = simulate_batch(cfg, "iftstsmc", runs=6, duration=0.2, seed=5, workers=1)
-    two = simulate_batch(cfg, "iftstsmc", runs=6, duration=0.2, seed=5, workers=2)
+    from umac_ctrl.simulation import MAX_PART
+
+    runs = MAX_PART + 3  # two parts
+    one = simulate_batch(cfg, "iftstsmc", runs=runs, duration=0.1, seed=5, workers=1)
+    two = simulate_batch(cfg, "iftstsmc", runs=runs, duration=0.1, seed=5, workers=2)
     np.testing.assert_array_equal(one.rmse, two.rmse)
     np.testing.assert_array_equal(one.diverged, two.diverged)
 
