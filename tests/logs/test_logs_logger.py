@@ -7,6 +7,7 @@ import math
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,3 +181,16 @@ def test_closed_loop_synthetic_run_logs_every_cycle(tmp_path):
     assert log.cycles == 3000 and log.counts["/loop/stats"] == 3
     assert np.array_equal(log.state["cycle"], np.arange(3000))
     assert np.array_equal(log.state["e"], log.state["q"] - log.state["q_ref"])
+
+
+def test_the_writer_yields_the_cpu_to_the_loop(tmp_path):
+    from umac_ctrl.logs.writer import WRITER_NICE
+
+    logger = _start(tmp_path / "nice.mcap")
+    try:
+        # Field 19 of /proc/PID/stat (after the parenthesised name) is the nice value.
+        stat = Path(f"/proc/{logger.writer_pid}/stat").read_text()
+        nice = int(stat.rsplit(")", 1)[1].split()[16])
+        assert nice == min(19, os.nice(0) + WRITER_NICE)
+    finally:
+        logger.close("test over")

@@ -32,6 +32,7 @@ from umac_ctrl.logs.sample import SampleLayout
 
 POLL_S = 0.005  # idle sleep; at 1 kHz the sample ring holds seconds, so this is plenty
 DROP_REPORT_S = 1.0  # at most one "samples dropped" event per this interval
+WRITER_NICE = 19  # the lowest priority of the normal scheduler
 BATCH = 1024  # rows encoded per drain, so messages and flushes interleave under load
 
 
@@ -202,6 +203,9 @@ def main() -> int:
     """Entry point of the writer process."""
     # Ctrl-C reaches the whole process group; the producer decides when the log ends.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # The loop and the emulator need the CPU on time; the writer only needs it on average
+    # (the ring holds seconds of samples), so it yields to them whenever they are runnable.
+    os.nice(WRITER_NICE)
     init: WriterInit = pickle.load(sys.stdin.buffer)
     try:
         loop = WriterLoop(init)
