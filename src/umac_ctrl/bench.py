@@ -424,15 +424,21 @@ def _emulator_realtime(quick: bool) -> Measurement:
                        f"{ticks} ticks of {expected:.0f}, {missed} skipped, {lost} lost")
 
 
-def _dry_run(kind: str, seconds: float, logging: bool = True):
-    """A real-time run on an emulator process: (the run's result, its loop statistics)."""
+def _dry_run(kind: str, seconds: float, logging: bool = True, fifo: bool = False):
+    """A real-time run on an emulator process: (the run's result, its loop statistics).
+
+    ``fifo`` asks for SCHED_FIFO for the loop and the emulator (granted to root or with
+    CAP_SYS_NICE, as on the prototype PC; the run goes on without it otherwise).
+    """
     from umac_ctrl.config import override
     from umac_ctrl.runtime.session import run_session
 
     with tempfile.TemporaryDirectory(prefix="umac-bench-") as tmp:
         cfg = override(override(_config(), "logging.dir", tmp), "logging.enabled", logging)
+        cfg = override(cfg, "loop.realtime.sched_fifo", fifo)
         proc = _emulator_process(cfg, tcp=kind == "tcp", udp=kind == "udp")
         try:
+            proc.follow_loop(cfg.loop.realtime)  # refused without privileges: the run says so
             result = run_session(cfg, f"{kind}://{proc.endpoints[kind]}",
                                  expect_emulator=True, duration=seconds)
         finally:
@@ -443,13 +449,20 @@ def _dry_run(kind: str, seconds: float, logging: bool = True):
 
 
 def _logging_cost(quick: bool) -> Measurement:
-    seconds = 5.0 if quick else 20.0
-    _, off = _dry_run("udp", seconds, logging=False)
-    _, on = _dry_run("udp", seconds, logging=True)
-    added = 100.0 * (on["missed_fraction"] - off["missed_fraction"])
-    return Measurement(added, added <= 0.1,
-                       f"missed {100 * on['missed_fraction']:.2f} % logging, "
-                       f"{100 * off['missed_fraction']:.2f} % not, of {on['cycles']} cycles")
+    # Without real-time priority the miss rate of one run swings by several points on a
+    # shared machine, so the runs alternate (off, on, off, on) under SCHED_FIFO if permitted.
+    seconds, pairs = (5.0, 1) if quick else (20.0, 2)
+    missed: dict[bool, list[float]] = {False: [], True: []}
+    fifo = "refused"
+    for _ in range(pairs):
+        for logging in (False, True):
+            result, loop = _dry_run("udp", seconds, logging=logging, fifo=True)
+            missed[logging].append(100.0 * loop["missed_fraction"])
+            fifo = "refused" if result.realtime.get("refused") else "SCHED_FIFO"
+    on, off = statistics.mean(missed[True]), statistics.mean(missed[False])
+    return Measurement(on - off, on - off <= 0.1,
+                       f"{pairs} pairs of {seconds:g}-s runs, {fifo}: missed {on:.2f} % logging, "
+                       f"{off:.2f} % not")
 
 
 def _loop(kind: str) -> Callable[[bool], Measurement]:

@@ -64,13 +64,9 @@ def run(args: argparse.Namespace) -> int:
     except EmulatorStartError as exc:
         print(f"umac-ctrl dry-run: {exc}", file=sys.stderr)
         return 1
-    rt = cfg.loop.realtime
-    if rt.sched_fifo:
-        # Below the loop, so that the loop's deadlines win; the emulator stands in for a
-        # controller that is hard real-time, so measuring the loop needs it not to lag.
-        refused = emulator.make_realtime(max(1, rt.priority - 10))
-        if refused:
-            print(f"umac-ctrl dry-run: warning: {refused}", file=sys.stderr)
+    refused = emulator.follow_loop(cfg.loop.realtime)
+    if refused:
+        print(f"umac-ctrl dry-run: warning: {refused}", file=sys.stderr)
     try:
         result = run_session(
             cfg, emulator_url(scheme, endpoints, cfg.transport.url), expect_emulator=True,

@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 _PR_SET_PDEATHSIG = 1
 
@@ -76,6 +77,15 @@ class EmulatorProcess:
             time.sleep(0.02)
         self.endpoints = json.loads(ready.read_text())
         return self.endpoints
+
+    def follow_loop(self, realtime: Any) -> str | None:
+        """SCHED_FIFO just below the loop's when ``loop.realtime`` asks for it for the loop.
+
+        Below the loop, so that the loop's deadlines win; the emulator stands in for a
+        controller that is hard real-time, so measuring the loop needs it not to lag.
+        Returns why not when refused, else None.
+        """
+        return self.make_realtime(max(1, realtime.priority - 10)) if realtime.sched_fifo else None
 
     def make_realtime(self, priority: int) -> str | None:
         """SCHED_FIFO at ``priority`` for every thread of the serving emulator (its servo clock
