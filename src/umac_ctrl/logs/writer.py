@@ -32,7 +32,10 @@ from umac_ctrl.logs.sample import SampleLayout
 
 POLL_S = 0.005  # idle sleep; at 1 kHz the sample ring holds seconds, so this is plenty
 DROP_REPORT_S = 1.0  # at most one "samples dropped" event per this interval
-WRITER_NICE = 19  # the lowest priority of the normal scheduler
+# The writer needs about 15 % of a core at 1 kHz, on average. At nice 5 it still gets about a
+# quarter of a core against a competing nice-0 process (so the ring does not overflow), yet
+# yields to the loop whenever both are runnable. Nice 19 would starve it under such a load.
+WRITER_NICE = 5
 BATCH = 1024  # rows encoded per drain, so messages and flushes interleave under load
 
 
@@ -204,7 +207,7 @@ def main() -> int:
     # Ctrl-C reaches the whole process group; the producer decides when the log ends.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # The loop and the emulator need the CPU on time; the writer only needs it on average
-    # (the ring holds seconds of samples), so it yields to them whenever they are runnable.
+    # (the ring holds seconds of samples).
     os.nice(WRITER_NICE)
     init: WriterInit = pickle.load(sys.stdin.buffer)
     try:
