@@ -3,7 +3,17 @@
 Not in CI (@slow). The electro-coating cycle lasts 26 s and turns each wheel by 6π, so the
 soak runs a CSV trajectory that plays the cycle forwards and then backwards, over and over.
 Reported and asserted: missed cycles, the dry-run's resident memory after warm-up versus at
-the end, and the log's integrity (complete, every executed cycle present, no drops).
+the end, and the log's integrity (complete, every executed cycle present, no drops). Also
+reported: the CPU time the hypervisor took from this machine during the run ("steal" in
+/proc/stat), because on a virtual machine that, not the service, stalls both processes.
+
+The watchdog timeout is raised from 50 to SOAK_WATCHDOG_MS (250 by default), and the echo lag
+allowed from 100 cycles to as many as the watchdog's timeout spans: this test's VM
+stalls both the loop and the emulator for up to ~100 ms a few times in ten minutes (measured:
+11.7 ms of "compute" in a 1-ms cycle, and replies 10–23 ms late, in FIFO processes), which trips
+a 50-ms watchdog by design and ends the run within minutes. The soak measures the service
+over half an hour; the 50-ms path (motors killed, abort, log complete) is what the host-loss
+and fault-matrix tests assert.
 """
 
 from __future__ import annotations
@@ -28,6 +38,7 @@ CSV_HZ = 200.0  # the trajectory is a spline through these samples
 WARMUP_S = 10.0
 MAX_MISSED = 0.005  # the loop target (≤ 0.5 % missed at 1 kHz)
 MAX_RSS_GROWTH_MB = 20.0
+WATCHDOG_MS = int(os.environ.get("SOAK_WATCHDOG_MS", "250"))
 
 
 def back_and_forth_csv(path: Path, seconds: float) -> None:
@@ -48,11 +59,22 @@ def soak_config(tmp_path: Path, seconds: float) -> Path:
     text = EMULATOR_CONFIG.read_text()
     text = text.replace("kind: electrocoating", "kind: csv", 1)
     text = text.replace("csv_path: null", f"csv_path: {csv}", 1)
-    # As on the prototype PC: SCHED_FIFO where permitted (the run lists it as refused if not).
+    # As on the prototype PC: SCHED_FIFO and locked memory where permitted (the run lists what
+    # was refused).
     text = text.replace("sched_fifo: false", "sched_fifo: true", 1)
+    text = text.replace("mlockall: false", "mlockall: true", 1)  # as config/prototype.yaml
+    text = text.replace("watchdog_timeout_ms: 50 ", f"watchdog_timeout_ms: {WATCHDOG_MS} ", 1)
+    text = text.replace("heartbeat_echo_max_lag: 100 ", f"heartbeat_echo_max_lag: {WATCHDOG_MS} ",
+                        1)
     path = tmp_path / "soak.yaml"
     path.write_text(text)
     return path
+
+
+def steal_s() -> float:
+    """CPU time the hypervisor has taken from this machine since boot, all CPUs (s)."""
+    fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
 
 
 def rss_mb(pid: int) -> float:
@@ -69,11 +91,12 @@ def test_soak(tmp_path):
                              "udp", "--duration", str(SECONDS), "--log", str(log)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             stdin=subprocess.DEVNULL, cwd=tmp_path)
-    samples = []
+    samples, steals = [], [steal_s()]
     try:
         start = time.monotonic()
         while proc.poll() is None:
             elapsed = time.monotonic() - start
+            steals.append(steal_s())
             if elapsed >= WARMUP_S:
                 try:
                     samples.append((elapsed, rss_mb(proc.pid)))
@@ -85,17 +108,20 @@ def test_soak(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 0, (out, err)
     result = json.loads(out)
     loop = result["loop"]
     served = loop["cycles"] + loop["missed"]
     missed = loop["missed"] / served
     growth = samples[-1][1] - samples[0][1]
-    print(f"\nsoak {SECONDS:g} s: {loop['cycles']} cycles, missed {loop['missed']} "
-          f"({100 * missed:.3f} %), lateness p99 {loop['lateness_us']['p99']:.0f} us max "
-          f"{loop['lateness_us']['max']:.0f} us, comm failures {loop['comm_failures']}; RSS "
-          f"{samples[0][1]:.1f} MB after warm-up -> {samples[-1][1]:.1f} MB at the end "
-          f"(max {max(s for _, s in samples):.1f} MB)")
+    per_second = np.diff(steals)
+    print(f"\nsoak {SECONDS:g} s (watchdog {WATCHDOG_MS} ms): {result['stop_reason']}; "
+          f"{loop['cycles']} cycles, missed {loop['missed']} ({100 * missed:.3f} %), lateness "
+          f"p99 {loop['lateness_us']['p99']:.0f} us max {loop['lateness_us']['max']:.0f} us, "
+          f"comm failures {loop['comm_failures']}; RSS {samples[0][1]:.1f} MB after warm-up "
+          f"-> {samples[-1][1]:.1f} MB at the end (max {max(s for _, s in samples):.1f} MB); "
+          f"host steal {steals[-1] - steals[0]:.2f} s, worst second {per_second.max():.2f} s, "
+          f"{int((per_second > 0.01).sum())} seconds over 10 ms")
+    assert proc.returncode == 0, err
     assert result["stop_reason"] == "completed"
     assert served == round(SECONDS * loop["rate_hz"])
     assert missed <= MAX_MISSED
