@@ -7,8 +7,9 @@ the end, and the log's integrity (complete, every executed cycle present, no dro
 reported: the CPU time the hypervisor took from this machine during the run ("steal" in
 /proc/stat), because on a virtual machine that, not the service, stalls both processes.
 
-The watchdog timeout is raised from 50 to SOAK_WATCHDOG_MS (250 by default), and the echo lag
-allowed from 100 cycles to as many as the watchdog's timeout spans: this test's VM
+The watchdog timeout is raised from 50 to SOAK_WATCHDOG_MS (250 by default), the echo lag
+allowed from 100 cycles to as many as the watchdog's timeout spans, and the wheels' following
+error limit from 0.2 to SOAK_WHEEL_LIMIT (0.6 rad): this test's VM
 stalls both the loop and the emulator for up to ~100 ms a few times in ten minutes (measured:
 11.7 ms of "compute" in a 1-ms cycle, and replies 10–23 ms late, in FIFO processes), which trips
 a 50-ms watchdog by design and ends the run within minutes. The soak measures the service
@@ -39,6 +40,7 @@ WARMUP_S = 10.0
 MAX_MISSED = 0.005  # the loop target (≤ 0.5 % missed at 1 kHz)
 MAX_RSS_GROWTH_MB = 20.0
 WATCHDOG_MS = int(os.environ.get("SOAK_WATCHDOG_MS", "250"))
+WHEEL_LIMIT = float(os.environ.get("SOAK_WHEEL_LIMIT", "0.6"))  # rad; the config's is 0.2
 
 
 def back_and_forth_csv(path: Path, seconds: float) -> None:
@@ -59,13 +61,15 @@ def soak_config(tmp_path: Path, seconds: float) -> Path:
     text = EMULATOR_CONFIG.read_text()
     text = text.replace("kind: electrocoating", "kind: csv", 1)
     text = text.replace("csv_path: null", f"csv_path: {csv}", 1)
-    # As on the prototype PC: SCHED_FIFO and locked memory where permitted (the run lists what
-    # was refused).
+    # As on the prototype PC: SCHED_FIFO where permitted (the run lists it as refused if not).
     text = text.replace("sched_fifo: false", "sched_fifo: true", 1)
-    text = text.replace("mlockall: false", "mlockall: true", 1)  # as config/prototype.yaml
     text = text.replace("watchdog_timeout_ms: 50 ", f"watchdog_timeout_ms: {WATCHDOG_MS} ", 1)
     text = text.replace("heartbeat_echo_max_lag: 100 ", f"heartbeat_echo_max_lag: {WATCHDOG_MS} ",
                         1)
+    # A frozen emulator freezes its plant while the reference runs on: at the wheels' 2.3 rad/s
+    # a 100-ms stall alone is 0.23 rad of following error.
+    text = text.replace("following_error_limit: [0.02, 0.02, 0.2]",
+                        f"following_error_limit: [0.02, 0.02, {WHEEL_LIMIT}]", 1)
     path = tmp_path / "soak.yaml"
     path.write_text(text)
     return path

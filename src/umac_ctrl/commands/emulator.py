@@ -13,7 +13,6 @@ import gc
 import json
 import os
 import signal
-import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -92,7 +91,6 @@ def run(args: argparse.Namespace) -> int:
     from hil_sim.faults import FaultConfig, FaultConfigError
     from hil_sim.servers import EmulatorServer
     from umac_ctrl.config import default_config_path, load_config
-    from umac_ctrl.runtime.realtime import RealtimeOptions, apply_realtime
 
     cfg = load_config(args.config or default_config_path())
     tcp, udp = _endpoint(args.tcp, "--tcp"), _endpoint(args.udp, "--udp")
@@ -127,12 +125,8 @@ def run(args: argparse.Namespace) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
         raise UsageError(f"cannot open endpoint: {exc}") from None
-    # It stands in for hard real-time hardware: lock its memory as the loop's is when the
-    # config asks for it (a page fault inside a servo tick stalls every reply), and keep the
-    # start-up objects out of later collections (a full one took 12 ms).
-    if cfg.loop.realtime.mlockall:
-        for refused in apply_realtime(RealtimeOptions(mlockall=True, gc_freeze=False)).refused:
-            print(f"umac-ctrl emulator: warning: {refused}", file=sys.stderr)
+    # It stands in for hard real-time hardware: keep its start-up objects out of later
+    # collections (a full one over them took 12 ms, a stall of every reply).
     gc.freeze()
     try:
         emulator.start()
