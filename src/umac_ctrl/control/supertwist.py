@@ -23,12 +23,12 @@ def fixed_time_surface(e: Any, de: Any, alpha: Any, beta: Any, eps: Any,
     s = ė + sig^α(e) + sig^β(e);  a_eq = α·|e|_ε^(α−1)·ė + β·|e|^(β−1)·ė with |e|_ε = max(|e|, ε)
     (β > 1, so the second power needs no clamp).
     """
+    copysign, pow_ = ops.copysign, ops.pow  # once: this runs six times a control step
     ae = abs(e)
     # Summed in the order written, like an independent evaluation of the formula would.
     # copysign at e = 0 is harmless: both powers are 0 there for α, β > 0.
-    s = de + ops.copysign(ops.pow(ae, alpha), e) + ops.copysign(ops.pow(ae, beta), e)
-    a_eq = (alpha * ops.pow(ops.maximum(ae, eps), alpha - 1.0) * de
-            + beta * ops.pow(ae, beta - 1.0) * de)
+    s = de + copysign(pow_(ae, alpha), e) + copysign(pow_(ae, beta), e)
+    a_eq = alpha * pow_(ops.maximum(ae, eps), alpha - 1.0) * de + beta * pow_(ae, beta - 1.0) * de
     return s, a_eq
 
 
@@ -38,10 +38,11 @@ def super_twisting(s: Any, k2: Any, k4: Any, uniform: bool,
 
     ẇ = −k2·sig^½(s) − k4·sig^{3/2}(s) (paper), or −k2·sign(s) − k4·sig²(s) (uniform).
     """
+    copysign = ops.copysign
     a = abs(s)
     r = ops.sqrt(a)
-    half = ops.copysign(r, s)
-    three_half = ops.copysign(a * r, s)
+    half = copysign(r, s)
+    three_half = copysign(a * r, s)
     wdot = (-k2 * ops.sign(s) - k4 * (s * a) if uniform
             else -k2 * half - k4 * three_half)
     return half, three_half, wdot
