@@ -10,10 +10,11 @@ import time
 from pathlib import Path
 
 import pytest
+from logs_synth import synthetic_run
 from mcap.reader import make_reader
 
 from umac_ctrl.cli import main as cli_main
-from umac_ctrl.logs.reader import read_log
+from umac_ctrl.logs.reader import read_log, read_records
 from umac_ctrl.logs.repair import TRUNCATED_REASON
 
 HERE = Path(__file__).resolve().parent
@@ -127,3 +128,18 @@ def test_sigterm_of_the_writer_finishes_the_file(tmp_path):
         producer.finish()
     log = read_log(path)
     assert log.complete and log.stop_reason == "log writer received SIGTERM"
+
+
+def test_a_damaged_chunk_ends_the_reading_there_and_keeps_what_came_before(tmp_path):
+    path = tmp_path / "run.mcap"
+    synthetic_run(path, 3000, queue_size=3100, chunk_size=65536)  # about 36 chunks
+    whole = read_records(path)
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle] ^= 0xFF  # inside a chunk's compressed records: a bad frame or a bad CRC
+    path.write_bytes(bytes(data))
+    damaged = read_records(path)
+    assert not damaged.complete and damaged.cut_at is not None and damaged.cut_at <= middle
+    assert 0 < len(damaged.messages) < len(whole.messages)
+    kept = len(damaged.messages)
+    assert [m.data for m in damaged.messages] == [m.data for m in whole.messages[:kept]]
