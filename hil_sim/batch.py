@@ -62,7 +62,7 @@ def stacked_rhs(c: Coefficients, both: Coefficients, t: float, x: Sequence, tau:
     """ẋ of R runs (12 arrays of R) with both sides in one kernel call; ``both`` = stacked(c)."""
     runs = len(x[0])
     cols = [_pair(x[i], x[i + 3], runs) for i in (0, 1, 2, 6, 7, 8)]
-    s = _side(both.left, *cols)
+    s = side_terms_array(both.left, *cols)
     pl = tuple(v[:runs] for v in s[9:13])
     pr = tuple(v[runs:] for v in s[9:13])
     fx, fz, torque = coupling(c, pl, pr, x[:6], x[6:])
@@ -76,8 +76,6 @@ def stacked_rhs(c: Coefficients, both: Coefficients, t: float, x: Sequence, tau:
     )
     return [*x[6:], a1[:runs], a2[:runs], a3[:runs], a1[runs:], a2[runs:], a3[runs:]]
 
-
-_side = side_terms_array
 
 
 class BatchPlant:
