@@ -51,7 +51,7 @@ def _stack_field(left: Any, right: Any, runs: int) -> Any:
 def stacked(c: Coefficients, runs: int) -> Coefficients:
     """``c`` for arrays of 2R: ``left`` holds both sides' parameters, run arrays are doubled."""
     side = type(c.left)(**{f.name: _stack_field(getattr(c.left, f.name), getattr(c.right, f.name),
-                                               runs) for f in dataclasses.fields(c.left)})
+                                               runs) for f in dataclasses.fields(c.left) if f.init})
     shared = {f.name: _stack_field(getattr(c, f.name), getattr(c, f.name), runs)
               for f in dataclasses.fields(c) if f.name not in ("left", "right")}
     return Coefficients(left=side, right=side, **shared)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -89,12 +89,16 @@ def lower_intersection(q1, q2, l1, l2, spacing, sqrt):
     except ValueError:
         raise KinematicsError(f"sliders at q = ({q1:.4g}, {q2:.4g}) admit no pose") from None
     # (dz, −spacing) is the normal of A1A2 pointing down, so this is the lower intersection.
-    return a * spacing + h * dz, -q1 + a * dz - h * spacing
+    return a * spacing + h * dz, a * dz - h * spacing - q1
 
 
 @dataclass(frozen=True, slots=True)
 class SideParams:
-    """Inertial parameters of one side; fields may be floats or (for batches) arrays of runs."""
+    """Inertial parameters of one side; fields may be floats or (for batches) arrays of runs.
+
+    The fields after ``gravity`` are derived from the others once, here, so that the dynamics
+    kernel spends no operations on parameters alone (on arrays of runs each costs a numpy call).
+    """
 
     link1: float
     link2: float
@@ -110,6 +114,46 @@ class SideParams:
     load_inertia: float
     wheel_inertia: float
     gravity: float
+    # Each link's COM is the midpoint of its slider and P, so it carries a quarter of the
+    # link's mass in the quadratic forms of J_P.
+    quarter1: Any = field(init=False)
+    quarter2: Any = field(init=False)
+    rod1: Any = field(init=False)  # the links' inertias about their centres (uniform rods)
+    rod2: Any = field(init=False)
+    inv_l1sq: Any = field(init=False)
+    inv_l2sq: Any = field(init=False)
+    m_at_p: Any = field(init=False)  # everything J_P·q̇ moves: point masses + both quarters
+    m_diag1: Any = field(init=False)  # the constant parts of M11 and M22
+    m_diag2: Any = field(init=False)
+    m_wheel: Any = field(init=False)  # M33
+    load_moment: Any = field(init=False)  # m_load · load_com
+    load_moment_r: Any = field(init=False)  # the same per wheel radian (÷ ratio)
+    weight_p: Any = field(init=False)  # g·(what hangs on P's height)
+    weight1: Any = field(init=False)  # g·(what slider 1's height lifts at any pose)
+    weight2: Any = field(init=False)
+
+    def __post_init__(self) -> None:
+        derived = {
+            "quarter1": 0.25 * self.m_link1,
+            "quarter2": 0.25 * self.m_link2,
+            "rod1": self.m_link1 * self.link1 * self.link1 / 12.0,
+            "rod2": self.m_link2 * self.link2 * self.link2 / 12.0,
+            "inv_l1sq": 1.0 / (self.link1 * self.link1),
+            "inv_l2sq": 1.0 / (self.link2 * self.link2),
+            "m_at_p": self.m_point + 0.25 * (self.m_link1 + self.m_link2),
+            "m_diag1": self.m_joint + 0.25 * self.m_link1,
+            "m_diag2": self.m_joint + 0.25 * self.m_link2,
+            "m_wheel": self.wheel_inertia
+            + (self.m_load * self.load_com * self.load_com + self.load_inertia)
+            / (self.ratio * self.ratio),
+            "load_moment": self.m_load * self.load_com,
+            "load_moment_r": self.m_load * self.load_com / self.ratio,
+            "weight_p": self.gravity * (self.m_point + 0.5 * (self.m_link1 + self.m_link2)),
+            "weight1": self.gravity * (0.5 * self.m_link1 + self.m_slider),
+            "weight2": self.gravity * (0.5 * self.m_link2 + self.m_slider),
+        }
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
 
     @classmethod
     def from_config(
@@ -153,92 +197,64 @@ def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[.
     """
 
     def side(p: SideParams, q1, q2, phi, dq1, dq2, dphi) -> SideTerms:
-        l1, l2, sp, r = p.link1, p.link2, p.spacing, p.ratio
-        x, z = lower_intersection(q1, q2, l1, l2, sp, sqrt)
+        # Written for few operations: on arrays of runs each one is a numpy call. Hence the
+        # shared products, and a12 = −a11 (both sliders move P along the same line in x).
+        sp = p.spacing
+        x, z = lower_intersection(q1, q2, p.link1, p.link2, sp, sqrt)
         # d_i = P − A_i with A1 = (0, −q1), A2 = (sp, −q2); the constraints d_i·d_i = l_i².
         d1x, d1z, d2x, d2z = x, z + q1, x - sp, z + q2
-        det = d1x * d2z - d1z * d2x
+        inv_det = 1.0 / (d1x * d2z - d1z * d2x)
         # J_P = −A⁻¹ diag(d1z, d2z), A = [d1; d2].
-        a11 = -d1z * d2z / det
-        a12 = -a11
-        a21 = d2x * d1z / det
-        a22 = -d1x * d2z / det
-        vx = a11 * dq1 + a12 * dq2
+        t2 = d2z * inv_det
+        a12 = d1z * t2
+        a11 = -a12
+        a21 = d1z * (d2x * inv_det)
+        a22 = -(d1x * t2)
+        vx = a11 * (dq1 - dq2)
         vz = a21 * dq1 + a22 * dq2
         # Differentiating d_i·ḋ_i = 0 once more: A P̈ = −diag(dz) q̈ − |ḋ_i|², so J̇_P q̇ = −A⁻¹ n.
         e1z, e2z = vz + dq1, vz + dq2
-        n1 = vx * vx + e1z * e1z
-        n2 = vx * vx + e2z * e2z
-        bx = (d1z * n2 - d2z * n1) / det
-        bz = (d2x * n1 - d1x * n2) / det
+        vx2 = vx * vx
+        n1 = vx2 + e1z * e1z
+        n2 = vx2 + e2z * e2z
+        bx = (d1z * n2 - d2z * n1) * inv_det
+        bz = (d2x * n1 - d1x * n2) * inv_det
         # Link angular velocities ψ̇_i = (d_i × ḋ_i)/l_i²: rows of J_ω and the J̇_ω q̇ terms.
-        il1, il2 = 1.0 / (l1 * l1), 1.0 / (l2 * l2)
-        w11 = (d1x * (a21 + 1.0) - d1z * a11) * il1
-        w12 = (d1x * a22 - d1z * a12) * il1
-        w21 = (d2x * a21 - d2z * a11) * il2
-        w22 = (d2x * (a22 + 1.0) - d2z * a12) * il2
-        g1 = (d1x * bz - d1z * bx) * il1
-        g2 = (d2x * bz - d2z * bx) * il2
-        m1, m2, mp, ml, lc = p.m_link1, p.m_link2, p.m_point, p.m_load, p.load_com
-        i1 = m1 * l1 * l1 / 12.0  # uniform rods about their centres
-        i2 = m2 * l2 * l2 / 12.0
-        q1_, q2_ = 0.25 * m1, 0.25 * m2  # link COM = (A_i + P)/2
-        th = phi / r
+        u1, u2 = d1z * a11, d2z * a11
+        w11 = (d1x * (a21 + 1.0) - u1) * p.inv_l1sq
+        w12 = (d1x * a22 + u1) * p.inv_l1sq
+        w21 = (d2x * a21 - u2) * p.inv_l2sq
+        w22 = (d2x * (a22 + 1.0) + u2) * p.inv_l2sq
+        g1 = (d1x * bz - d1z * bx) * p.inv_l1sq
+        g2 = (d2x * bz - d2z * bx) * p.inv_l2sq
+        iw11, iw12 = p.rod1 * w11, p.rod1 * w12
+        iw21, iw22 = p.rod2 * w21, p.rod2 * w22
+        th = phi / p.ratio
         c, s = cos(th), sin(th)
-        thd = dphi / r
-        mlr = ml * lc / r
-        # The link COM Jacobians are ½·J_P minus ½ on their own slider's z entry.
-        m11 = (
-            p.m_joint
-            + mp * (a11 * a11 + a21 * a21)
-            + q1_ * (a11 * a11 + (a21 - 1.0) * (a21 - 1.0))
-            + q2_ * (a11 * a11 + a21 * a21)
-            + i1 * w11 * w11
-            + i2 * w21 * w21
-        )
-        m12 = (
-            mp * (a11 * a12 + a21 * a22)
-            + q1_ * (a11 * a12 + (a21 - 1.0) * a22)
-            + q2_ * (a11 * a12 + a21 * (a22 - 1.0))
-            + i1 * w11 * w12
-            + i2 * w21 * w22
-        )
-        m22 = (
-            p.m_joint
-            + mp * (a12 * a12 + a22 * a22)
-            + q1_ * (a12 * a12 + a22 * a22)
-            + q2_ * (a12 * a12 + (a22 - 1.0) * (a22 - 1.0))
-            + i1 * w12 * w12
-            + i2 * w22 * w22
-        )
-        m13 = mlr * (a11 * c + a21 * s)
-        m23 = mlr * (a12 * c + a22 * s)
-        m33 = p.wheel_inertia + (ml * lc * lc + p.load_inertia) / (r * r)
+        thd = dphi / p.ratio
+        # Σ m J_vᵀJ_v over P's masses and the link COMs (J_P/2, minus ½ on their own slider's
+        # z entry), expanded so that the ½ appears as the linear terms in a21 and a22.
+        a11sq = a11 * a11
+        mp, q1_, q2_ = p.m_at_p, p.quarter1, p.quarter2
+        m11 = (p.m_diag1 + mp * (a11sq + a21 * a21) - (q1_ + q1_) * a21
+               + iw11 * w11 + iw21 * w21)
+        m12 = mp * (a21 * a22 - a11sq) - q1_ * a22 - q2_ * a21 + iw11 * w12 + iw21 * w22
+        m22 = (p.m_diag2 + mp * (a11sq + a22 * a22) - (q2_ + q2_) * a22
+               + iw12 * w12 + iw22 * w22)
+        a11c = a11 * c
+        m13 = p.load_moment_r * (a11c + a21 * s)
+        m23 = p.load_moment_r * (a22 * s - a11c)
         # C q̇ = Σ m J_vᵀ(J̇_v q̇) + I J_ωᵀ(J̇_ω q̇); the load adds its centripetal lc·θ̇²(−sin, cos).
-        cent = ml * lc * thd * thd
-        cx, cz = -cent * s, cent * c
-        g = p.gravity
-        hx = mp * bx + cx + (q1_ + q2_) * bx
-        hz = mp * bz + cz + (q1_ + q2_) * bz
-        ms = p.m_slider
-        b1 = (
-            a11 * hx
-            + a21 * hz
-            - q1_ * bz
-            + i1 * w11 * g1
-            + i2 * w21 * g2
-            + g * (mp * a21 + 0.5 * m1 * (a21 - 1.0) + 0.5 * m2 * a21 - ms)
-        )
-        b2 = (
-            a12 * hx
-            + a22 * hz
-            - q2_ * bz
-            + i1 * w12 * g1
-            + i2 * w22 * g2
-            + g * (mp * a22 + 0.5 * m1 * a22 + 0.5 * m2 * (a22 - 1.0) - ms)
-        )
-        b3 = mlr * (c * bx + s * bz + g * s)
-        return (m11, m12, m13, m22, m23, m33, b1, b2, b3, x, z, vx, vz, a11, a12, a21, a22)
+        cent = p.load_moment * thd * thd
+        hx = mp * bx - cent * s
+        hz = mp * bz + cent * c
+        b1 = (a11 * hx + a21 * hz - q1_ * bz + iw11 * g1 + iw21 * g2
+              + p.weight_p * a21 - p.weight1)
+        b2 = (a22 * hz - a11 * hx - q2_ * bz + iw12 * g1 + iw22 * g2
+              + p.weight_p * a22 - p.weight2)
+        b3 = p.load_moment_r * (c * bx + s * (bz + p.gravity))
+        return (m11, m12, m13, m22, m23, p.m_wheel, b1, b2, b3, x, z, vx, vz, a11, a12, a21,
+                a22)
 
     return side
 
