@@ -154,8 +154,10 @@ class Controller(ABC):
         """
 
     def _batch_state(self, runs: int) -> dict[str, Any]:
-        """The initial state of ``runs`` copies of this law as arrays (none if memoryless)."""
-        return {}
+        """The initial state of ``runs`` copies of this law as arrays, with "cols": the
+        per-joint constants tiled to (runs, n) (numpy broadcasts along a short last axis
+        at several times the cost of same-shape operations)."""
+        return {"cols": tuple(np.tile(c, (runs, 1)) for c in self._cols)}
 
     @abstractmethod
     def _batch_law(self, state: dict[str, Any], q: np.ndarray, dq: np.ndarray, e: np.ndarray,

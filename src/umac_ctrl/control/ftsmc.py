@@ -48,7 +48,7 @@ class Ftsmc(Controller):
         return v
 
     def _batch_law(self, state, q, dq, e, de, ddq):
-        return ftsmc_joint(e, de, ddq, *self._cols, ARRAY)[0]
+        return ftsmc_joint(e, de, ddq, *state["cols"], ARRAY)[0]
 
     def _sequence_law(self, q, dq, e, de, ddq):
         v, s, a_eq = ftsmc_joint(e, de, ddq, *self._cols, EXACT)

@@ -64,7 +64,7 @@ class Ftstsmc(TwistingController):
         return v
 
     def _batch_law(self, state, q, dq, e, de, ddq):
-        x, _, _, wdot = ftstsmc_joint(e, de, ddq, *self._cols, self._uniform, ARRAY)
+        x, _, _, wdot = ftstsmc_joint(e, de, ddq, *state["cols"], self._uniform, ARRAY)
         v = x - state["w"]
         state["w"] = state["w"] + self.dt * wdot
         return v

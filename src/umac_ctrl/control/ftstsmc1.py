@@ -53,7 +53,7 @@ class Ftstsmc1(TwistingController):
         return v
 
     def _batch_law(self, state, q, dq, e, de, ddq):
-        x, _, _, wdot = ftstsmc1_joint(e, de, ddq, *self._cols, ARRAY)
+        x, _, _, wdot = ftstsmc1_joint(e, de, ddq, *state["cols"], ARRAY)
         v = x - state["w"]
         state["w"] = state["w"] + self.dt * wdot
         return v

@@ -76,10 +76,9 @@ class Iftstsmc(TwistingController):
         self._use_bias = p["use_bias"]
         self._uniform = p["w_law"] == "uniform"
         self._paper_adapt = p["adapt"] == "paper"
-        self._rbf_shape = (centres, np.array(p["width"]), np.array(p["q_center"]),
-                           np.array(p["q_span"]), np.array(p["v_span"]))
-        self._rbf = RbfNetworks(*self._rbf_shape, w0)
-        leak = self.dt * (np.array(p["leakage"]) * np.array(p["gamma"]))[:, None]
+        self._rbf = RbfNetworks(centres, np.array(p["width"]), np.array(p["q_center"]),
+                                np.array(p["q_span"]), np.array(p["v_span"]), w0)
+        leak = self.dt * (np.array(p["leakage"]) * np.array(p["gamma"]))
         self._leak = leak if leak.any() and not self._paper_adapt else None
         # dt·(adaptation gain) per joint: γ, or Γ = 3(k2 + k1²) for the paper's law.
         rate = ([self.dt * (3.0 * (k2 + k1 * k1)) for k1, k2 in zip(p["k1"], p["k2"], strict=True)]
@@ -106,13 +105,12 @@ class Iftstsmc(TwistingController):
         return v
 
     def _batch_state(self, runs: int) -> dict[str, Any]:
-        """{"w": zeros (runs, n), "rbf": networks with Ŵ₀ in every run}."""
-        w0 = np.broadcast_to(self._rbf.w0, (runs, *self._rbf.w0.shape))
-        return {"w": np.zeros((runs, self.n)), "rbf": RbfNetworks(*self._rbf_shape, w0)}
+        """The constants, {"w": zeros (runs, n), "rbf": networks with Ŵ₀ in every run}."""
+        return {**super()._batch_state(runs), "rbf": self._rbf.for_runs(runs)}
 
     def _batch_law(self, state, q, dq, e, de, ddq):
         rbf = state["rbf"]
-        x, _, _, wdot, coef = iftstsmc_joint(e, de, ddq, *self._cols, self._uniform,
+        x, _, _, wdot, coef = iftstsmc_joint(e, de, ddq, *state["cols"], self._uniform,
                                              self._paper_adapt, ARRAY)
         v = x - state["w"] + rbf.activate(q, dq)
         state["w"] = state["w"] + self.dt * wdot
