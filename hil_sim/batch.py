@@ -1,9 +1,10 @@
 """Many independent runs of the true plant stepped at once with numpy (Monte Carlo).
 
-Every state item, input and varied coefficient is an array over R runs; the equations are the
+Every state item, input and varied coefficient is an array over runs; the equations are the
 very same side kernel, ``make_accel`` and ``coupling`` code as the single-run plant,
-instantiated with numpy ufuncs. numpy's cost here is per call, not per element, so both sides
-go through one kernel call on arrays of 2R (the left side's runs, then the right side's).
+instantiated with numpy ufuncs. numpy's cost here is per call, not per element, so the state
+is kept side-major — arrays of 2R, the left side's runs then the right side's — and each
+equation evaluates both sides in one call.
 Per run the load varies by ±``load_spread`` (uniform), friction by a factor in
 ``friction_range`` (log-uniform, so ×0.5 and ×2 are equally likely) and the disturbance sines
 get random phases — all drawn from one generator seeded once.
@@ -20,7 +21,14 @@ import numpy as np
 
 from hil_sim.disturbance import Disturbance
 from hil_sim.plant import Coefficients, coefficients, coupling, friction_rate, make_accel
-from umac_ctrl.mechanism import N_JOINTS, NominalModel, lower_intersection, side_terms_array
+from umac_ctrl.mechanism import (
+    N_JOINTS,
+    NominalModel,
+    by_run,
+    by_side,
+    lower_intersection,
+    side_terms_array,
+)
 
 
 def _sigmoid(u: np.ndarray) -> np.ndarray:
@@ -42,9 +50,14 @@ def _pair(left: Any, right: Any, runs: int) -> np.ndarray:
     return out
 
 
+def _swap(x: np.ndarray, runs: int) -> np.ndarray:
+    """A side-major array with its two halves exchanged: each run's other side."""
+    return np.concatenate((x[runs:], x[:runs]))
+
+
 def _stack_field(left: Any, right: Any, runs: int) -> Any:
     if not isinstance(left, np.ndarray) and not isinstance(right, np.ndarray) and left == right:
-        return left  # a constant stays a float: cheaper than an array in every operation
+        return left  # a constant stays a float
     return _pair(left, right, runs)
 
 
@@ -57,32 +70,30 @@ def stacked(c: Coefficients, runs: int) -> Coefficients:
     return Coefficients(left=side, right=side, **shared)
 
 
-def stacked_rhs(c: Coefficients, both: Coefficients, t: float, x: Sequence, tau: Sequence,
-                t_in: Sequence, dist: Sequence) -> list:
-    """ẋ of R runs (12 arrays of R) with both sides in one kernel call; ``both`` = stacked(c)."""
-    runs = len(x[0])
-    cols = [_pair(x[i], x[i + 3], runs) for i in (0, 1, 2, 6, 7, 8)]
-    s = side_terms_array(both.left, *cols)
-    pl = tuple(v[:runs] for v in s[9:13])
-    pr = tuple(v[runs:] for v in s[9:13])
-    fx, fz, torque = coupling(c, pl, pr, x[:6], x[6:])
-    dq = cols[3:]
-    a1, a2, a3 = _accel(
-        both, both.left, s, dq,
-        [_pair(tau[i], tau[i + 3], runs) for i in range(3)],
-        [_pair(dist[i], dist[i + 3], runs) for i in range(3)],
-        _pair(fx, -fx, runs), _pair(fz, -fz, runs), _pair(torque, -torque, runs),
-        t, _pair(t_in[0], t_in[1], runs), 0,
-    )
-    return [*x[6:], a1[:runs], a2[:runs], a3[:runs], a1[runs:], a2[runs:], a3[runs:]]
+def stacked_rhs(both: Coefficients, t: float, x: Sequence, tau: Sequence, t_in: np.ndarray,
+                dist: Sequence) -> list:
+    """ẋ of R runs in the side-major layout (6 arrays of 2R; see ``BatchPlant``).
 
+    ``both`` = stacked(c); ``tau`` and ``dist`` are side-major too (3 arrays of 2R each).
+    """
+    runs = len(x[0]) // 2
+    p = both.left
+    s = side_terms_array(p, *x)
+    point = s[9:13]
+    th = (x[2] / p.ratio, x[5] / p.ratio)
+    fx, fz, torque = coupling(both, point, [_swap(v, runs) for v in point], th,
+                              [_swap(v, runs) for v in th])
+    return [*x[3:], *_accel(both, p, s, x[3:], tau, dist, fx, fz, torque, t, t_in, 0)]
 
 
 class BatchPlant:
     """R runs of the true plant with per-run load, friction and disturbance phases.
 
-    Same interface as ``hil_sim.plant.Plant`` (``derivative_list``, ``observe``, ``stiffness``)
-    with arrays of shape (R,) in place of floats; step it with ``hil_sim.simulation.PlantSim``.
+    Same interface as ``hil_sim.plant.Plant`` (``derivative_list``, ``observe``, ``stiffness``,
+    the state layout methods) with arrays of runs in place of floats; step it with
+    ``hil_sim.simulation.PlantSim``. The state is side-major: six arrays of 2R, [q1, q2, φ,
+    q̇1, q̇2, φ̇] of the left side's runs followed by the right side's, so that one array
+    operation serves both sides (numpy's cost here is per call, not per element).
     A run whose state leaves the workspace turns NaN without disturbing the others.
     ``rows`` keeps only those of the ``runs`` drawn, with the very parameters they have in the
     whole batch (to split a study over processes).
@@ -121,7 +132,7 @@ class BatchPlant:
         self.disturbance = Disturbance(
             plant.disturbance, self.kappa, self.rng, runs=runs
         ).select(rows)
-        self.t_in = [np.full(self.runs, math.inf), np.full(self.runs, math.inf)]
+        self.t_in = np.full(2 * self.runs, math.inf)  # bath entry per side and run
         self._last_x: Sequence | None = None
         self._last_z = np.empty(0)
 
@@ -139,39 +150,54 @@ class BatchPlant:
         """The controllers' model (the same for every run)."""
         return NominalModel(self.machine.geometry, self.machine.masses)
 
+    def initial_state(self, q0: Sequence, dq0: Sequence) -> list:
+        """The state of every run at q0, q̇0 (each (6,) or (R, 6))."""
+        shape = (self.runs, self.n_joints)
+        q, dq = (by_side(np.broadcast_to(np.asarray(v, dtype=float), shape)) for v in (q0, dq0))
+        return [row.copy() for row in (*q, *dq)]
+
+    def positions(self, x: Sequence) -> np.ndarray:
+        """q of every run, shape (R, 6)."""
+        return by_run(x[:3], self.runs)
+
+    def velocities(self, x: Sequence) -> np.ndarray:
+        """q̇ of every run, shape (R, 6)."""
+        return by_run(x[3:], self.runs)
+
+    def inputs(self, tau: Any) -> list:
+        """τ of shape (R, 6) in the side-major layout of ``derivative_list``."""
+        return list(by_side(np.asarray(tau, dtype=float)))
+
     def derivative_list(self, t: float, x: Sequence[np.ndarray], tau: Sequence) -> list:
-        """ẋ as a list of 12 arrays of shape (R,)."""
+        """ẋ as a list of 6 side-major arrays of 2R (``tau`` from :meth:`inputs`)."""
+        runs = self.runs
+        d = self.disturbance.values(t)
+        dist = [_pair(d[i], d[i + 3], runs) for i in range(3)]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            return stacked_rhs(self._coeffs, self._both, t, x, tau, self.t_in,
-                               self.disturbance.values(t))
+            return stacked_rhs(self._both, t, x, tau, self.t_in, dist)
 
     def observe(self, t0: float, x0: Sequence, t1: float, x1: Sequence) -> float | None:
         """Record each run's bath entry time per side (first downward crossing).
 
         Returns the earliest new entry time of any run, or None (see ``Plant.observe``).
         """
-        c, new = self.coeffs, None
+        surface = self.coeffs.surface_z
         z0 = self._last_z if x0 is self._last_x else self._heights(x0)
         z1 = self._heights(x1)
         self._last_x, self._last_z = x1, z1  # the next step starts where this one ended
         with np.errstate(invalid="ignore"):
-            for side, z_before, z_after in ((0, z0[: self.runs], z1[: self.runs]),
-                                            (1, z0[self.runs :], z1[self.runs :])):
-                hit = (np.isinf(self.t_in[side]) & (z_before >= c.surface_z)
-                       & (z_after < c.surface_z))
-                if hit.any():
-                    frac = (z_before[hit] - c.surface_z) / (z_before[hit] - z_after[hit])
-                    self.t_in[side][hit] = t0 + (t1 - t0) * frac
-                    first = float(np.min(self.t_in[side][hit]))
-                    new = first if new is None else min(new, first)
-        return new
+            hit = np.isinf(self.t_in) & (z0 >= surface) & (z1 < surface)
+            if not hit.any():
+                return None
+            frac = (z0[hit] - surface) / (z0[hit] - z1[hit])
+            self.t_in[hit] = t0 + (t1 - t0) * frac
+            return float(np.min(self.t_in[hit]))
 
     def _heights(self, x: Sequence) -> np.ndarray:
         """z of P for both sides' runs (2R: left, then right)."""
-        p, runs = self._both.left, self.runs
+        p = self._both.left
         with np.errstate(invalid="ignore"):
-            return lower_intersection(_pair(x[0], x[3], runs), _pair(x[1], x[4], runs),
-                                      p.link1, p.link2, p.spacing, np.sqrt)[1]
+            return lower_intersection(x[0], x[1], p.link1, p.link2, p.spacing, np.sqrt)[1]
 
     def stiffness(self) -> float:
         """The fastest friction decay rate of the stiffest run, 1/s."""

@@ -150,16 +150,17 @@ def make_accel(sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callabl
     return accel
 
 
-def coupling(c: Coefficients, pl: Sequence, pr: Sequence, q: Sequence, dq: Sequence) -> tuple:
-    """(fx, fz, torque) the connecting rod applies to the left side (the right gets minus).
+def coupling(c: Coefficients, p: Sequence, p_other: Sequence, th: Sequence,
+             th_other: Sequence) -> tuple:
+    """(fx, fz, torque) the connecting rod applies to one side, the other side pulling.
 
     Spring-dampers between the two P points, given as (x, z, ẋ, ż) of each side, and between
-    the two body angles θ = φ/r.
+    the two body angles, given as (θ, θ̇) with θ = φ/r. Swapping the sides negates all three
+    exactly, so one call may serve both sides at once.
     """
-    fx = -c.k_lin * (pl[0] - pr[0]) - c.c_lin * (pl[2] - pr[2])
-    fz = -c.k_lin * (pl[1] - pr[1]) - c.c_lin * (pl[3] - pr[3])
-    rl, rr = c.left.ratio, c.right.ratio
-    torque = -c.k_rot * (q[2] / rl - q[5] / rr) - c.c_rot * (dq[2] / rl - dq[5] / rr)
+    fx = -c.k_lin * (p[0] - p_other[0]) - c.c_lin * (p[2] - p_other[2])
+    fz = -c.k_lin * (p[1] - p_other[1]) - c.c_lin * (p[3] - p_other[3])
+    torque = -c.k_rot * (th[0] - th_other[0]) - c.c_rot * (th[1] - th_other[1])
     return fx, fz, torque
 
 
@@ -177,7 +178,9 @@ def make_rhs(
         q, dq = x[:6], x[6:]
         sl = side(c.left, q[0], q[1], q[2], dq[0], dq[1], dq[2])
         sr = side(c.right, q[3], q[4], q[5], dq[3], dq[4], dq[5])
-        fx, fz, torque = coupling(c, sl[9:13], sr[9:13], q, dq)
+        rl, rr = c.left.ratio, c.right.ratio
+        fx, fz, torque = coupling(c, sl[9:13], sr[9:13], (q[2] / rl, dq[2] / rl),
+                                  (q[5] / rr, dq[5] / rr))
         al = accel(c, c.left, sl, dq, tau, dist, fx, fz, torque, t, t_in[0], 0)
         ar = accel(c, c.right, sr, dq, tau, dist, -fx, -fz, -torque, t, t_in[1], 3)
         return [*dq, *al, *ar]
@@ -249,6 +252,22 @@ class Plant:
     def nominal_model(self) -> NominalModel:
         """The controller's model of this machine (no uncertainty of any kind)."""
         return NominalModel(self.machine.geometry, self.machine.masses)
+
+    def initial_state(self, q0: Sequence[float], dq0: Sequence[float]) -> list[float]:
+        """The state x = [q, q̇] as 12 floats (the layout the integrators step)."""
+        return [float(v) for v in (*q0, *dq0)]
+
+    def positions(self, x: Sequence[float]) -> np.ndarray:
+        """q of state x, shape (6,)."""
+        return np.array(x[:N_JOINTS])
+
+    def velocities(self, x: Sequence[float]) -> np.ndarray:
+        """q̇ of state x, shape (6,)."""
+        return np.array(x[N_JOINTS:])
+
+    def inputs(self, tau: Sequence[float]) -> list[float]:
+        """τ as the floats ``derivative_list`` takes."""
+        return [float(v) for v in tau]
 
     def derivative_list(self, t: float, x: Sequence[float], tau: Sequence[float]) -> list[float]:
         """ẋ as a list of 12 floats (the fast path the integrators use)."""

@@ -13,47 +13,42 @@ from hil_sim.integrators import METHODS, substeps
 class PlantSim:
     """A plant's state advanced by a fixed-step method; ``step(h, tau)`` holds τ for h seconds.
 
-    Works for ``hil_sim.plant.Plant`` (state items are floats; q, dq have shape (6,)) and for
-    ``hil_sim.batch.BatchPlant`` (items are arrays of R runs; q, dq and τ have shape (R, 6)).
-    ``method`` is a name in ``hil_sim.integrators.METHODS`` (rk4, midpoint). A step too long
-    for the plant's stiffest friction mode (``plant.stiffness()``) is split into equal
-    substeps, so that large κ stays stable at any caller's period.
+    Works for ``hil_sim.plant.Plant`` (q, dq have shape (6,)) and for
+    ``hil_sim.batch.BatchPlant`` (q, dq and τ have shape (R, 6)); the plant decides how its
+    state ``x``, a list of floats or arrays, is laid out (``initial_state``, ``positions``,
+    ``velocities``, ``inputs``). ``method`` is a name in ``hil_sim.integrators.METHODS`` (rk4,
+    midpoint). A step too long for the plant's stiffest friction mode (``plant.stiffness()``)
+    is split into equal substeps, so that large κ stays stable at any caller's period.
     """
 
     def __init__(
         self, plant: Any, q0: Sequence, dq0: Sequence, t0: float = 0.0, method: str = "rk4"
     ) -> None:
-        self.plant = plant
-        self.t = float(t0)
         n = plant.n_joints
-        self._batched = getattr(plant, "runs", None) is not None
-        if self._batched:
-            shape = (plant.runs, n)
-            cols = np.hstack([np.broadcast_to(q0, shape), np.broadcast_to(dq0, shape)]).T
-            self.x: list = [c.astype(float) for c in cols]
-        else:
-            self.x = [float(v) for v in (*q0, *dq0)]
-        if len(self.x) != 2 * n:
+        if np.shape(q0)[-1:] != (n,) or np.shape(dq0)[-1:] != (n,):
             raise ValueError(f"q0 and dq0 need {n} values each")
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}")
+        self.plant = plant
+        self.t = float(t0)
+        self.x: list = plant.initial_state(q0, dq0)
         self._method = METHODS[method].step
         self.max_step = METHODS[method].max_step(plant.stiffness())
 
     @property
     def q(self) -> np.ndarray:
         """Joint positions, shape (6,) or (R, 6) (a copy)."""
-        return np.array(self.x[: self.plant.n_joints]).T
+        return self.plant.positions(self.x)
 
     @property
     def dq(self) -> np.ndarray:
         """Joint velocities, shape (6,) or (R, 6) (a copy)."""
-        return np.array(self.x[self.plant.n_joints :]).T
+        return self.plant.velocities(self.x)
 
     def step(self, h: float, tau: Sequence) -> None:
         """Advance by h seconds with joint forces τ held constant."""
-        u = list(np.asarray(tau, dtype=float).T) if self._batched else [float(v) for v in tau]
         plant, advance = self.plant, self._method
+        u = plant.inputs(tau)
         n = substeps(h, self.max_step)
         dt = h / n
 

@@ -270,19 +270,20 @@ side_terms_exact = make_side_kernel(np.sqrt, libm_sin, libm_cos)
 
 
 def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
-    """Solve the symmetric 3×3 system M x = r by cofactors (floats or arrays of runs)."""
-    c11 = m22 * m33 - m23 * m23
-    c12 = m13 * m23 - m12 * m33
-    c13 = m12 * m23 - m13 * m22
-    c22 = m11 * m33 - m13 * m13
-    c23 = m12 * m13 - m11 * m23
-    c33 = m11 * m22 - m12 * m12
-    inv = 1.0 / (m11 * c11 + m12 * c12 + m13 * c13)
-    return (
-        (c11 * r1 + c12 * r2 + c13 * r3) * inv,
-        (c12 * r1 + c22 * r2 + c23 * r3) * inv,
-        (c13 * r1 + c23 * r2 + c33 * r3) * inv,
-    )
+    """Solve the symmetric positive definite 3×3 system M x = r (floats or arrays of runs).
+
+    Eliminates the third unknown first (the wheel: M33 > 0 is a constant of the side) and
+    solves the 2×2 Schur complement by cofactors: 30 operations against 42 for cofactors of
+    the whole 3×3, which counts on arrays of runs.
+    """
+    inv33 = 1.0 / m33
+    k1, k2 = m13 * inv33, m23 * inv33
+    s11, s12, s22 = m11 - m13 * k1, m12 - m13 * k2, m22 - m23 * k2
+    t1, t2 = r1 - k1 * r3, r2 - k2 * r3
+    inv = 1.0 / (s11 * s22 - s12 * s12)
+    x1 = (s22 * t1 - s12 * t2) * inv
+    x2 = (s11 * t2 - s12 * t1) * inv
+    return x1, x2, (r3 - m13 * x1 - m23 * x2) * inv33
 
 
 class NominalModel:
@@ -348,9 +349,9 @@ class NominalModel:
         """
         runs = q.shape[0]
         kernel = side_terms_exact if exact else side_terms_array
-        terms = kernel(self.params, *_by_side(q), *_by_side(dq))
-        mv, bias = _block_times(terms, *_by_side(v))
-        return _by_run(mv, runs), _by_run(bias, runs)
+        terms = kernel(self.params, *by_side(q), *by_side(dq))
+        mv, bias = _block_times(terms, *by_side(v))
+        return by_run(mv, runs), by_run(bias, runs)
 
 
 def _block_times(terms: SideTerms, v1: Any, v2: Any, v3: Any) -> tuple[tuple, tuple]:
@@ -361,15 +362,16 @@ def _block_times(terms: SideTerms, v1: Any, v2: Any, v3: Any) -> tuple[tuple, tu
     return mv, (b1, b2, b3)
 
 
-def _by_side(x: np.ndarray) -> np.ndarray:
-    """(R, 6) -> rows [q1, q2, φ] of shape (2R,): the left side's runs, then the right's."""
+def by_side(x: np.ndarray) -> np.ndarray:
+    """(R, 6) -> side-major rows [q1, q2, φ] of shape (2R,): the left side's runs, then the
+    right's (the layout in which one array call evaluates both sides)."""
     runs = x.shape[0]
     return x.T.reshape(2, 3, runs).transpose(1, 0, 2).reshape(3, 2 * runs)
 
 
-def _by_run(rows: tuple, runs: int) -> np.ndarray:
-    """The inverse of :func:`_by_side`."""
-    return np.stack(rows).reshape(3, 2, runs).transpose(2, 1, 0).reshape(runs, 6)
+def by_run(rows: Sequence, runs: int) -> np.ndarray:
+    """The inverse of :func:`by_side`."""
+    return np.array(rows).reshape(3, 2, runs).transpose(2, 1, 0).reshape(runs, 6)
 
 
 _REST = (0.0,) * N_JOINTS
