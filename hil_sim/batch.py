@@ -24,6 +24,7 @@ from hil_sim.plant import Coefficients, coefficients, coupling, friction_rate, m
 from umac_ctrl.mechanism import (
     N_JOINTS,
     NominalModel,
+    SideParams,
     by_run,
     by_side,
     lower_intersection,
@@ -61,24 +62,31 @@ def _stack_field(left: Any, right: Any, runs: int) -> Any:
     return _pair(left, right, runs)
 
 
+def _stack_sides(first: SideParams, second: SideParams, runs: int) -> SideParams:
+    """One side's parameters for arrays of 2·runs: ``first``'s runs, then ``second``'s."""
+    return SideParams(**{f.name: _stack_field(getattr(first, f.name), getattr(second, f.name),
+                                              runs) for f in dataclasses.fields(first) if f.init})
+
+
 def stacked(c: Coefficients, runs: int) -> Coefficients:
     """``c`` for arrays of 2R: ``left`` holds both sides' parameters, run arrays are doubled."""
-    side = type(c.left)(**{f.name: _stack_field(getattr(c.left, f.name), getattr(c.right, f.name),
-                                               runs) for f in dataclasses.fields(c.left) if f.init})
+    side = _stack_sides(c.left, c.right, runs)
     shared = {f.name: _stack_field(getattr(c, f.name), getattr(c, f.name), runs)
               for f in dataclasses.fields(c) if f.name not in ("left", "right")}
     return Coefficients(left=side, right=side, **shared)
 
 
 def stacked_rhs(both: Coefficients, t: float, x: Sequence, tau: Sequence, t_in: np.ndarray,
-                dist: Sequence) -> list:
+                dist: Sequence, s: Sequence | None = None) -> list:
     """ẋ of R runs in the side-major layout (6 arrays of 2R; see ``BatchPlant``).
 
-    ``both`` = stacked(c); ``tau`` and ``dist`` are side-major too (3 arrays of 2R each).
+    ``both`` = stacked(c); ``tau`` and ``dist`` are side-major too (3 arrays of 2R each);
+    ``s`` is the side kernel's output at x if already known.
     """
     runs = len(x[0]) // 2
     p = both.left
-    s = side_terms_array(p, *x)
+    if s is None:
+        s = side_terms_array(p, *x)
     point = s[9:13]
     th = (x[2] / p.ratio, x[5] / p.ratio)
     fx, fz, torque = coupling(both, point, [_swap(v, runs) for v in point], th,
@@ -135,6 +143,8 @@ class BatchPlant:
         self.t_in = np.full(2 * self.runs, math.inf)  # bath entry per side and run
         self._last_x: Sequence | None = None
         self._last_z = np.empty(0)
+        self._twin: tuple[SideParams, SideParams] | None = None  # (model's, stacked with ours)
+        self._known: tuple[Sequence, tuple] | None = None  # (x, our kernel's output at x)
 
     @property
     def coeffs(self) -> Coefficients:
@@ -149,6 +159,20 @@ class BatchPlant:
     def nominal_model(self) -> NominalModel:
         """The controllers' model (the same for every run)."""
         return NominalModel(self.machine.geometry, self.machine.masses)
+
+    def model_terms(self, x: Sequence, params: SideParams) -> tuple:
+        """The side kernel of a model with ``params`` at state x, side-major (2R per item).
+
+        It is evaluated in the same array call as this plant's own kernel at x (numpy's cost
+        here is per call, so twice the elements cost little more than once); the next
+        derivative at x takes the plant's half instead of evaluating it again.
+        """
+        if self._twin is None or self._twin[0] is not params:
+            self._twin = (params, _stack_sides(self._both.left, params, 2 * self.runs))
+        n = 2 * self.runs
+        s = side_terms_array(self._twin[1], *(np.concatenate((v, v)) for v in x))
+        self._known = (x, tuple(v[:n] for v in s))
+        return tuple(v[n:] for v in s)
 
     def initial_state(self, q0: Sequence, dq0: Sequence) -> list:
         """The state of every run at q0, q̇0 (each (6,) or (R, 6))."""
@@ -173,8 +197,10 @@ class BatchPlant:
         runs = self.runs
         d = self.disturbance.values(t)
         dist = [_pair(d[i], d[i + 3], runs) for i in range(3)]
+        known, self._known = self._known, None  # good for this one state, this once
+        s = known[1] if known is not None and known[0] is x else None
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            return stacked_rhs(self._both, t, x, tau, self.t_in, dist)
+            return stacked_rhs(self._both, t, x, tau, self.t_in, dist, s)
 
     def observe(self, t0: float, x0: Sequence, t1: float, x1: Sequence) -> float | None:
         """Record each run's bath entry time per side (first downward crossing).

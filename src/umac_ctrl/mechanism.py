@@ -347,10 +347,13 @@ class NominalModel:
         followed by the right side's. ``exact`` gives bit for bit what :meth:`mass_times`
         gives state by state (libm's sin and cos, at some cost).
         """
-        runs = q.shape[0]
         kernel = side_terms_exact if exact else side_terms_array
-        terms = kernel(self.params, *by_side(q), *by_side(dq))
+        return self.terms_times(kernel(self.params, *by_side(q), *by_side(dq)), v)
+
+    def terms_times(self, terms: SideTerms, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M̂·v, bias), each (K, 6), from the kernel's side-major ``terms`` of K states."""
         mv, bias = _block_times(terms, *by_side(v))
+        runs = v.shape[0]
         return by_run(mv, runs), by_run(bias, runs)
 
 

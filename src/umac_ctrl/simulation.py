@@ -280,7 +280,8 @@ def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float 
             e = q - qd
             alive &= np.all(np.abs(e) < bound, axis=1)
             sq += np.where(alive[:, None], e * e, 0.0)
-            u = ctrl.step(t, q, dq, qd, dqd, ddqd)
+            # The model's kernel goes along with the plant's at this state: one array call.
+            u = ctrl.step(t, q, dq, qd, dqd, ddqd, plant.model_terms(sim.x, model.params))
             alive &= np.isfinite(u).all(axis=1)
             u[~alive] = 0.0  # a dead run coasts without input; its result is discarded
             sim.step(dt, u)

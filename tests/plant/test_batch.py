@@ -59,3 +59,46 @@ def test_run_count_is_checked(cfg):
 def test_rows_must_select_some_runs(cfg):
     with pytest.raises(ValueError, match="select none"):
         BatchPlant(cfg.machine, cfg.plant, runs=4, rows=slice(4, 8))
+
+
+def _moving_batch(cfg, runs=4):
+    batch = BatchPlant(cfg.machine, cfg.plant, runs=runs, seed=1)
+    rng = np.random.default_rng(2)
+    q0 = np.array(top(cfg)) + rng.normal(0.0, 2e-3, (runs, 6))
+    return batch, PlantSim(batch, q0, rng.normal(0.0, 0.05, (runs, 6)), method="midpoint")
+
+
+def test_model_terms_are_the_models_kernel_at_the_state(cfg):
+    from umac_ctrl.mechanism import by_side, side_terms_array
+
+    batch, sim = _moving_batch(cfg)
+    model = batch.nominal_model()
+    got = batch.model_terms(sim.x, model.params)
+    want = side_terms_array(model.params, *by_side(sim.q), *by_side(sim.dq))
+    assert len(got) == len(want) == 17
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-15, atol=0.0)
+
+
+def test_the_shared_kernel_leaves_the_plant_unchanged(cfg):
+    """Stepping with model_terms before each step gives the same trajectory as without."""
+    _, sim_a = _moving_batch(cfg)
+    b, sim_b = _moving_batch(cfg)
+    params = b.nominal_model().params
+    tau = np.tile([-380.0, -90.0, 0.5, -350.0, -110.0, -0.5], (4, 1))
+    for _ in range(50):
+        b.model_terms(sim_b.x, params)
+        sim_a.step(1e-3, tau)
+        sim_b.step(1e-3, tau)
+    np.testing.assert_allclose(sim_b.q, sim_a.q, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(sim_b.dq, sim_a.dq, rtol=0.0, atol=1e-12)
+
+
+def test_terms_for_one_state_are_not_used_for_another(cfg):
+    batch, sim = _moving_batch(cfg)
+    tau = batch.inputs(np.zeros((4, 6)))
+    moved = [v + 1e-3 for v in sim.x]
+    fresh = batch.derivative_list(0.0, moved, tau)
+    batch.model_terms(sim.x, batch.nominal_model().params)
+    for got, want in zip(batch.derivative_list(0.0, moved, tau), fresh, strict=True):
+        np.testing.assert_array_equal(got, want)

@@ -24,6 +24,10 @@ class BatchDynamicsModel(Protocol):
         """(M̂(q)·v, bias(q, q̇)) per run, each (runs, n), for arrays of shape (runs, n)."""
         ...
 
+    def terms_times(self, terms: Any, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same from the model's terms at (q, q̇), evaluated beforehand."""
+        ...
+
 
 class BatchController:
     """``runs`` copies of ``law`` (built by ``make_controller``), each with its own state.
@@ -46,8 +50,13 @@ class BatchController:
         return self.law.name
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray,
-             dq_ref: np.ndarray, ddq_ref: np.ndarray) -> np.ndarray:
-        """τ_k of every run; q, q̇ of shape (runs, n), references (n,) or (runs, n)."""
+             dq_ref: np.ndarray, ddq_ref: np.ndarray, terms: Any = None) -> np.ndarray:
+        """τ_k of every run; q, q̇ of shape (runs, n), references (n,) or (runs, n).
+
+        ``terms``, if given, are the model's kernel terms at (q, q̇), evaluated by the caller
+        (``hil_sim.batch.BatchPlant.model_terms`` does so along with the plant's own).
+        """
         v = self.law._batch_law(self._state, q, dq, q - q_ref, dq - dq_ref, ddq_ref)
-        mv, bias = self._model.batch_mass_times(q, dq, v)
+        mv, bias = (self._model.batch_mass_times(q, dq, v) if terms is None
+                    else self._model.terms_times(terms, v))
         return bias - mv if self.law._use_bias else -mv
