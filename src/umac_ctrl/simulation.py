@@ -268,25 +268,43 @@ def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float 
     _, bound = _limits(cfg)
     n = cfg.n_joints
     qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
-    sq = np.zeros((plant.runs, n))
-    alive = np.ones(plant.runs, dtype=bool)
+    tally = ErrorTally(plant.runs, n)
     steps = round(duration / dt) + 1
-    # A diverging run turns NaN/inf without disturbing the others; it is caught below.
+    u = np.zeros((plant.runs, n))
+    # A diverging run turns NaN/inf without disturbing the others (every operation is per
+    # run); the tally finds it at the end.
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         for k in range(steps):
             t = k * dt
             traj.sample_into(t, qd, dqd, ddqd)
             q, dq = sim.q, sim.dq
-            e = q - qd
-            alive &= np.all(np.abs(e) < bound, axis=1)
-            sq += np.where(alive[:, None], e * e, 0.0)
+            tally.add(q - qd)
             # The model's kernel goes along with the plant's at this state: one array call.
             u = ctrl.step(t, q, dq, qd, dqd, ddqd, plant.model_terms(sim.x, model.params))
-            alive &= np.isfinite(u).all(axis=1)
-            u[~alive] = 0.0  # a dead run coasts without input; its result is discarded
             sim.step(dt, u)
             if progress is not None and k % 500 == 0:
                 progress(k / steps)
     if progress is not None:
         progress(1.0)
-    return np.sqrt(sq / steps), alive
+    return tally.rmse(steps), tally.within(bound) & np.isfinite(u).all(axis=1)
+
+
+class ErrorTally:
+    """Per run and joint: the running sum of e² and the largest |e| (NaN once e was NaN)."""
+
+    def __init__(self, runs: int, n: int) -> None:
+        self.squares = np.zeros((runs, n))
+        self.worst = np.zeros((runs, n))
+
+    def add(self, e: np.ndarray) -> None:
+        """Count one step's errors, shape (runs, n)."""
+        self.squares += e * e
+        np.maximum(self.worst, np.abs(e), out=self.worst)  # maximum propagates NaN
+
+    def within(self, bound: np.ndarray) -> np.ndarray:
+        """Which runs kept every |e| below ``bound`` (per joint) at every step, (runs,)."""
+        return np.all(self.worst < bound, axis=1)
+
+    def rmse(self, steps: int) -> np.ndarray:
+        """RMSE per run and joint over ``steps`` steps."""
+        return np.sqrt(self.squares / steps)

@@ -72,3 +72,24 @@ def test_a_part_keeps_the_parameters_its_runs_have_in_the_whole_study(cfg):
     np.testing.assert_array_equal(plant.friction_factor, full.friction_factor[1:3])
     np.testing.assert_array_equal(np.array(plant.disturbance.values(0.7)[0]),
                                   np.array(full.disturbance.values(0.7)[0])[1:3])
+
+
+def test_error_tally_marks_a_run_that_left_its_bound_or_went_nan():
+    from umac_ctrl.simulation import ErrorTally
+
+    tally = ErrorTally(3, 2)
+    bound = np.array([1.0, 1.0])
+    tally.add(np.array([[0.1, 0.2], [5.0, 0.0], [0.3, 0.1]]))  # run 1 leaves its bound ...
+    tally.add(np.array([[0.1, 0.2], [0.0, 0.0], [np.nan, 0.1]]))  # ... comes back; run 2 NaN
+    tally.add(np.array([[0.1, 0.2], [0.0, 0.0], [0.3, 0.1]]))  # and run 2 looks fine again
+    np.testing.assert_array_equal(tally.within(bound), [True, False, False])
+    np.testing.assert_allclose(tally.rmse(3)[0], [0.1, 0.2])
+    assert np.isnan(tally.rmse(3)[2, 0])
+
+
+def test_a_batch_whose_runs_all_diverge_reports_them_without_a_table_of_numbers(cfg):
+    from umac_ctrl.config import override
+
+    tight = override(cfg, "safety.following_error_limit", [1e-7] * 6)  # 100x: 10 um
+    res = simulate_batch(tight, "pd", runs=3, duration=0.2)
+    assert res.diverged.all() and np.isnan(res.rmse).all()
