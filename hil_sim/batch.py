@@ -143,8 +143,6 @@ class BatchPlant:
         self.t_in = np.full(2 * self.runs, math.inf)  # bath entry per side and run
         self._last_x: Sequence | None = None
         self._last_z = np.empty(0)
-        self._twin: tuple[SideParams, SideParams] | None = None  # (model's, stacked with ours)
-        self._known: tuple[Sequence, tuple] | None = None  # (x, our kernel's output at x)
 
     @property
     def coeffs(self) -> Coefficients:
@@ -155,6 +153,9 @@ class BatchPlant:
     def coeffs(self, c: Coefficients) -> None:
         self._coeffs = c
         self._both = stacked(c, self.runs)
+        # What model_terms stacked and evaluated with the old coefficients is void.
+        self._twin: tuple[SideParams, SideParams] | None = None  # (model's, stacked with ours)
+        self._known: tuple[Sequence, tuple] | None = None  # (x, our kernel's output at x)
 
     def nominal_model(self) -> NominalModel:
         """The controllers' model (the same for every run)."""
@@ -165,7 +166,8 @@ class BatchPlant:
 
         It is evaluated in the same array call as this plant's own kernel at x (numpy's cost
         here is per call, so twice the elements cost little more than once); the next
-        derivative at x takes the plant's half instead of evaluating it again.
+        derivative at this very x (the same list) takes the plant's half instead of evaluating
+        it again. The stacked parameters are kept for as long as ``params`` is the same object.
         """
         if self._twin is None or self._twin[0] is not params:
             self._twin = (params, _stack_sides(self._both.left, params, 2 * self.runs))

@@ -102,3 +102,15 @@ def test_terms_for_one_state_are_not_used_for_another(cfg):
     batch.model_terms(sim.x, batch.nominal_model().params)
     for got, want in zip(batch.derivative_list(0.0, moved, tau), fresh, strict=True):
         np.testing.assert_array_equal(got, want)
+
+
+def test_new_coefficients_void_the_shared_kernel(cfg):
+    batch, sim = _moving_batch(cfg)
+    tau = batch.inputs(np.zeros((4, 6)))
+    batch.model_terms(sim.x, batch.nominal_model().params)
+    batch.coeffs = Plant(cfg.machine, cfg.plant).coeffs  # no variation any more
+    fresh = BatchPlant(cfg.machine, cfg.plant, runs=4, seed=1)
+    fresh.coeffs = batch.coeffs
+    for got, want in zip(batch.derivative_list(0.0, sim.x, tau),
+                         fresh.derivative_list(0.0, sim.x, tau), strict=True):
+        np.testing.assert_array_equal(got, want)
