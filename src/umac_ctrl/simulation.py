@@ -270,7 +270,6 @@ def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float 
     qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
     tally = ErrorTally(plant.runs, n)
     steps = round(duration / dt) + 1
-    u = np.zeros((plant.runs, n))
     # A diverging run turns NaN/inf without disturbing the others (every operation is per
     # run); the tally finds it at the end.
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
