@@ -121,10 +121,21 @@ class Emulator:
 
     def command(self, line: str) -> bytes:
         """Run one command line on the default session; the framed reply (for tools/tests)."""
+        return self.commands([line])[0]
+
+    def commands(self, lines: list[str]) -> list[bytes]:
+        """Run command lines back to back, no other port's line between them; their replies.
+
+        The open buffer is the controller's, not the port's (as on the PMAC): a PLC
+        downloaded line by line while a host is talking would take in the host's lines too.
+        """
         with self.lock:
-            lines, error = self.core.interpreter.run_line(self._default_session.port, line)
             iv = self.core.state.ivars
-            return frame_reply(lines, error, int(iv.get(3, 1)), int(iv.get(6, 1)))
+            replies = []
+            for line in lines:
+                out, error = self.core.interpreter.run_line(self._default_session.port, line)
+                replies.append(frame_reply(out, error, int(iv.get(3, 1)), int(iv.get(6, 1))))
+            return replies
 
     # ------------------------------------------------------------------ clocks
     @property

@@ -9,7 +9,9 @@
   ``{"cmd": "state", "p": [1000, 1001]}`` → the emulator snapshot (motors, P-variables, …);
   ``{"cmd": "faults", "set": {"drop": 0.5}}`` → the knobs after the change (no "set": read);
   ``{"cmd": "push", "joint": 0, "force": 200.0}``; ``{"cmd": "offset", "joint": 0,
-  "delta": 0.001}``; ``{"cmd": "command", "line": "#1P"}`` → ``{"reply": "…"}`` (latin-1).
+  "delta": 0.001}``; ``{"cmd": "command", "line": "#1P"}`` → ``{"reply": "…"}`` (latin-1);
+  ``{"cmd": "command", "lines": ["OPEN PLC 9 CLEAR", …]}`` → ``{"replies": […]}``, the lines
+  run back to back with no other port's line between them (a download in one piece).
   Every answer is one line ``{"ok": true, …}`` or ``{"ok": false, "error": "…"}``.
 
 Faults (hil_sim.faults) act on the TCP, UDP and serial replies, never on the control link.
@@ -372,6 +374,11 @@ class EmulatorServer:
         if cmd == "offset":
             emu.offset(int(req["joint"]), float(req["delta"]))
             return {}
+        if cmd == "command" and "lines" in req:
+            lines = req["lines"]
+            if not isinstance(lines, list):
+                raise ValueError("lines is a list of command lines")
+            return {"replies": [r.decode("latin-1") for r in emu.commands([str(x) for x in lines])]}
         if cmd == "command":
             return {"reply": emu.command(str(req["line"])).decode("latin-1")}
         raise ValueError(f"unknown cmd {cmd!r}; known: state, faults, push, offset, command")

@@ -154,6 +154,32 @@ def test_command_over_control(control):
     assert control(cmd="command", line="VER")["reply"] == "1.947  \r\x06"
 
 
+def test_lines_over_control_run_back_to_back_with_a_reply_each(control, udp):
+    lines = ["OPEN PLC 9 CLEAR", "P77=5", "CLOSE", "LIST PLC 9", "P77"]
+    replies = control(cmd="command", lines=lines)["replies"]
+    assert len(replies) == 5 and all(not r.startswith("\x07") for r in replies)
+    assert "P77=5" in replies[3] and replies[4] == "0\r\x06"  # stored in the PLC, not run
+    # The buffer is closed again for every port: a host's line runs as a command.
+    udp.send(getresponse("P77=3"))
+    recv_until(udp, ends_reply)
+    assert control(cmd="command", line="P77")["reply"] == "3\r\x06"
+
+
+def test_a_host_line_during_a_line_by_line_download_goes_into_the_open_buffer(control, udp):
+    """Why downloads over the control link come in one piece: the buffer is the PMAC's."""
+    control(cmd="command", line="OPEN PLC 9 CLEAR")
+    udp.send(getresponse("P78=4"))
+    recv_until(udp, ends_reply)
+    control(cmd="command", line="CLOSE")
+    assert "P78=4" in control(cmd="command", line="LIST PLC 9")["reply"]
+    assert control(cmd="command", line="P78")["reply"] == "0\r\x06"
+
+
+def test_lines_must_be_a_list(control):
+    answer = control(cmd="command", lines="VER")
+    assert answer["ok"] is False and "list" in answer["error"]
+
+
 @pytest.mark.parametrize(
     "req",
     [{"cmd": "nope"}, {"cmd": "faults", "set": {"drop": 2}}, {"cmd": "faults", "set": {"x": 1}},

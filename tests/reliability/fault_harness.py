@@ -182,7 +182,11 @@ def kill_emulator(_ctl: Control, pid: int) -> None:
 
 
 def plc_kill(ctl: Control, _pid: int) -> None:
-    """A PLC on the controller kills every motor on its own (CMD^K), once."""
-    for line in ("OPEN PLC 9 CLEAR", "CMD^K", "DISABLE PLC 9", "CLOSE", "ENABLE PLC 9"):
-        reply = ctl.command(line)
+    """A PLC on the controller kills every motor on its own (CMD^K), once.
+
+    Downloaded in one piece: the open buffer is the controller's, so line by line it would
+    take in the host's cycle lines arriving meanwhile (and refuse them, ERR003).
+    """
+    lines = ["OPEN PLC 9 CLEAR", "CMD^K", "DISABLE PLC 9", "CLOSE", "ENABLE PLC 9"]
+    for line, reply in zip(lines, ctl.commands(lines), strict=True):
         assert "ERR" not in reply, (line, reply)

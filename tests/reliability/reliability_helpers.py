@@ -59,6 +59,10 @@ class Control:
         """Run a command line on the emulator's own session (not through any fault)."""
         return self.request(cmd="command", line=line)["reply"]
 
+    def commands(self, lines: list[str]) -> list[str]:
+        """Run command lines back to back, no host line between them (a download)."""
+        return self.request(cmd="command", lines=lines)["replies"]
+
     def close(self) -> None:
         self._file.close()
         self.sock.close()
