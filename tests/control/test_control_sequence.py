@@ -60,6 +60,21 @@ def test_sequence_is_bit_identical_to_stepping(name, model_kind):
         np.testing.assert_array_equal(value, before[key])
 
 
+@pytest.mark.parametrize("n", [1, 2])
+def test_sequence_is_bit_identical_for_few_joints_and_many_centres(n):
+    """One joint and nine centres: the layout where a reduction over centres would go
+    pairwise for a step and in order for a sequence."""
+    centres = np.column_stack([np.linspace(-1.0, 1.0, 9)] * 2)
+    gains = {"centres": centres.tolist(), "gamma": [500.0] * n}
+    q, dq, q_ref, dq_ref, ddq_ref = (a[:, :n] for a in recorded(seed=3))
+    inputs = (q, dq, q_ref, dq_ref, ddq_ref)
+    reference = stepped(make_controller("iftstsmc", n, IdentityModel(n), 1e-3, **gains), inputs)
+    got = make_controller("iftstsmc", n, IdentityModel(n), 1e-3, **gains).sequence(*inputs)
+    assert got is not None
+    for key, want in reference.items():
+        np.testing.assert_array_equal(got[key], want, err_msg=key)
+
+
 def test_sequence_starts_from_the_current_state():
     model = models()["nominal"]
     gains = controller_kwargs(CFG, "iftstsmc")

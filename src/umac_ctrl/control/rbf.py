@@ -22,6 +22,18 @@ def default_centres(m: int = 5) -> np.ndarray:
     return np.column_stack([xi, xi])
 
 
+def _sum_centres(terms: np.ndarray) -> np.ndarray:
+    """Σ_j terms[j], added strictly in order j = 0, 1, …, whatever the shape.
+
+    np.add.reduce would sum pairwise where the centre axis ends up innermost (one joint, many
+    centres), which would break the bitwise agreement between a step and a sequence.
+    """
+    total = terms[0].copy()
+    for row in terms[1:]:
+        total += row
+    return total
+
+
 class RbfNetworks:
     """h_ij = exp(−‖z_i − c_j‖² / (2b²)), z_i = [(q_i − q̄_i)/Δq_i, q̇_i/v̄_i]; f̂_i = Ŵ_iᵀh_i.
 
@@ -31,15 +43,15 @@ class RbfNetworks:
 
     def __init__(self, centres: np.ndarray, width: np.ndarray, q_center: np.ndarray,
                  q_span: np.ndarray, v_span: np.ndarray, w0: np.ndarray) -> None:
-        self._shape = (centres, width, q_center, q_span, v_span)
-        self._w0 = np.ascontiguousarray(np.moveaxis(w0, -1, 0))  # (m, …, n)
+        self._spec = (centres, width, q_center, q_span, v_span)
+        self._w0 = np.moveaxis(w0, -1, 0).copy()  # (m, …, n), never a view of the caller's
         self._w = self._w0.copy()
         self._allocate(self._w.shape)
 
     def for_runs(self, runs: int) -> RbfNetworks:
         """Networks for ``runs`` independent runs, each starting from this one's Ŵ₀."""
         w0 = np.moveaxis(self._w0, 0, -1)
-        return RbfNetworks(*self._shape, np.broadcast_to(w0, (runs, *w0.shape)))
+        return RbfNetworks(*self._spec, np.broadcast_to(w0, (runs, *w0.shape)))
 
     @property
     def weights(self) -> np.ndarray:
@@ -48,7 +60,7 @@ class RbfNetworks:
 
     def _allocate(self, shape: tuple[int, ...]) -> None:
         """The work buffers and tiled constants for a centre-major layer of ``shape``."""
-        centres, width, q_center, q_span, v_span = self._shape
+        centres, width, q_center, q_span, v_span = self._spec
         m, lead = shape[0], shape[1:]
         column = (m,) + (1,) * (len(lead))
         self._c0 = centres[:, 0].reshape(column)
@@ -76,7 +88,7 @@ class RbfNetworks:
         np.divide(d, self._neg_two_b2, out=d)
         np.exp(d, out=h)
         np.multiply(self._w, h, out=tmp)
-        return np.add.reduce(tmp, axis=0)
+        return _sum_centres(tmp)
 
     def sequence(self, q: np.ndarray, dq: np.ndarray, coef: np.ndarray,
                  w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -94,15 +106,15 @@ class RbfNetworks:
         np.multiply(run.h[:, :-1], coef[:-1], out=run._w[:, 1:])
         np.add.accumulate(run._w, axis=1, out=run._w)
         # Sums over the centres, row after row, as the steps take them.
-        fhat = np.add.reduce(run._w * run.h, axis=0)
-        norms = np.sqrt(np.add.reduce(run._w * run._w, axis=0))
+        fhat = _sum_centres(run._w * run.h)
+        norms = np.sqrt(_sum_centres(run._w * run._w))
         if (norms[1:] > w_max).any():
             return None
         return fhat, norms
 
     def norms(self) -> np.ndarray:
         """‖Ŵ_i‖ per joint (a new array)."""
-        return np.sqrt(np.add.reduce(self._w * self._w, axis=0))
+        return np.sqrt(_sum_centres(self._w * self._w))
 
     def adapt(self, coef: Any, leak: np.ndarray | None, w_max: np.ndarray) -> np.ndarray:
         """Forward-Euler update with the ``h`` of the last :meth:`activate`, then projection.
