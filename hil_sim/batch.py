@@ -166,13 +166,16 @@ class BatchPlant:
 
         It is evaluated in the same array call as this plant's own kernel at x (numpy's cost
         here is per call, so twice the elements cost little more than once); the next
-        derivative at this very x (the same list) takes the plant's half instead of evaluating
-        it again. The stacked parameters are kept for as long as ``params`` is the same object.
+        derivative at this very x (the same list, unchanged in between: ``PlantSim`` makes a
+        new list every step) takes the plant's half instead of evaluating it again. The
+        stacked parameters are kept for as long as ``params`` is the same object.
         """
         if self._twin is None or self._twin[0] is not params:
             self._twin = (params, _stack_sides(self._both.left, params, 2 * self.runs))
         n = 2 * self.runs
-        s = side_terms_array(self._twin[1], *(np.concatenate((v, v)) for v in x))
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            s = side_terms_array(self._twin[1], *(np.concatenate((v, v)) for v in x))
+        # Every item is an array: the load varies per run, so even M33 differs between halves.
         self._known = (x, tuple(v[:n] for v in s))
         return tuple(v[n:] for v in s)
 

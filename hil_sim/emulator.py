@@ -126,6 +126,7 @@ class Emulator:
     def commands(self, lines: list[str]) -> list[bytes]:
         """Run command lines back to back, no other port's line between them; their replies.
 
+        Stops at the first line the controller refuses: its error reply is the last one.
         The open buffer is the controller's, not the port's (as on the PMAC): a PLC
         downloaded line by line while a host is talking would take in the host's lines too.
         """
@@ -135,6 +136,8 @@ class Emulator:
             for line in lines:
                 out, error = self.core.interpreter.run_line(self._default_session.port, line)
                 replies.append(frame_reply(out, error, int(iv.get(3, 1)), int(iv.get(6, 1))))
+                if error is not None:
+                    break
             return replies
 
     # ------------------------------------------------------------------ clocks

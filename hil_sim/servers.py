@@ -11,7 +11,8 @@
   ``{"cmd": "push", "joint": 0, "force": 200.0}``; ``{"cmd": "offset", "joint": 0,
   "delta": 0.001}``; ``{"cmd": "command", "line": "#1P"}`` → ``{"reply": "…"}`` (latin-1);
   ``{"cmd": "command", "lines": ["OPEN PLC 9 CLEAR", …]}`` → ``{"replies": […]}``, the lines
-  run back to back with no other port's line between them (a download in one piece).
+  run back to back with no other port's line between them (a download in one piece), up to
+  and including the first one refused.
   Every answer is one line ``{"ok": true, …}`` or ``{"ok": false, "error": "…"}``.
 
 Faults (hil_sim.faults) act on the TCP, UDP and serial replies, never on the control link.
@@ -376,8 +377,8 @@ class EmulatorServer:
             return {}
         if cmd == "command" and "lines" in req:
             lines = req["lines"]
-            if not isinstance(lines, list):
-                raise ValueError("lines is a list of command lines")
+            if not isinstance(lines, list) or "line" in req:
+                raise ValueError("give line (one command line) or lines (a list), not both")
             return {"replies": [r.decode("latin-1") for r in emu.commands([str(x) for x in lines])]}
         if cmd == "command":
             return {"reply": emu.command(str(req["line"])).decode("latin-1")}

@@ -92,6 +92,10 @@ def lower_intersection(q1, q2, l1, l2, spacing, sqrt):
     return a * spacing + h * dz, a * dz - h * spacing - q1
 
 
+#: A field computed from the others in ``__post_init__``: not an argument, not compared.
+_DERIVED: dict[str, Any] = {"init": False, "repr": False, "compare": False}
+
+
 @dataclass(frozen=True, slots=True)
 class SideParams:
     """Inertial parameters of one side; fields may be floats or (for batches) arrays of runs.
@@ -116,21 +120,21 @@ class SideParams:
     gravity: float
     # Each link's COM is the midpoint of its slider and P, so it carries a quarter of the
     # link's mass in the quadratic forms of J_P.
-    quarter1: Any = field(init=False)
-    quarter2: Any = field(init=False)
-    rod1: Any = field(init=False)  # the links' inertias about their centres (uniform rods)
-    rod2: Any = field(init=False)
-    inv_l1sq: Any = field(init=False)
-    inv_l2sq: Any = field(init=False)
-    m_at_p: Any = field(init=False)  # everything J_P·q̇ moves: point masses + both quarters
-    m_diag1: Any = field(init=False)  # the constant parts of M11 and M22
-    m_diag2: Any = field(init=False)
-    m_wheel: Any = field(init=False)  # M33
-    load_moment: Any = field(init=False)  # m_load · load_com
-    load_moment_r: Any = field(init=False)  # the same per wheel radian (÷ ratio)
-    weight_p: Any = field(init=False)  # g·(what hangs on P's height)
-    weight1: Any = field(init=False)  # g·(what slider 1's height lifts at any pose)
-    weight2: Any = field(init=False)
+    quarter1: Any = field(**_DERIVED)
+    quarter2: Any = field(**_DERIVED)
+    rod1: Any = field(**_DERIVED)  # the links' inertias about their centres (uniform rods)
+    rod2: Any = field(**_DERIVED)
+    inv_l1sq: Any = field(**_DERIVED)
+    inv_l2sq: Any = field(**_DERIVED)
+    m_at_p: Any = field(**_DERIVED)  # everything J_P·q̇ moves: point masses + both quarters
+    m_diag1: Any = field(**_DERIVED)  # the constant parts of M11 and M22
+    m_diag2: Any = field(**_DERIVED)
+    m_wheel: Any = field(**_DERIVED)  # M33
+    load_moment: Any = field(**_DERIVED)  # m_load · load_com
+    load_moment_r: Any = field(**_DERIVED)  # the same per wheel radian (÷ ratio)
+    weight_p: Any = field(**_DERIVED)  # g·(what hangs on P's height)
+    weight1: Any = field(**_DERIVED)  # g·(what slider 1's height lifts at any pose)
+    weight2: Any = field(**_DERIVED)
 
     def __post_init__(self) -> None:
         derived = {

@@ -60,6 +60,13 @@ class RunResult:
     saturation: np.ndarray = field(default_factory=lambda: np.zeros(0))  # fraction |u| > limit
 
 
+def _steps(duration: float, dt: float) -> int:
+    """Control instants in [0, duration] (both ends included)."""
+    if not duration >= 0.0:
+        raise ValueError(f"duration must be >= 0 s, got {duration!r}")
+    return round(duration / dt) + 1
+
+
 def _setup(cfg: Any, name: str, traj: Trajectory) -> tuple[float, np.ndarray, np.ndarray, Any]:
     dt = 1.0 / cfg.loop.rate_hz
     qd, dqd, _ = traj.sample(0.0)
@@ -103,7 +110,7 @@ def simulate_run(
     ctrl = make_controller(name, cfg.n_joints, plant.nominal_model(), dt, **gains)
     sim = PlantSim(plant, q0, dq0, method=method)
     scale, bound = _limits(cfg)
-    steps = round(duration / dt) + 1
+    steps = _steps(duration, dt)
     n = cfg.n_joints
     t_log, q_log, e_log, u_log = (
         np.empty(steps),
@@ -269,7 +276,7 @@ def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float 
     n = cfg.n_joints
     qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
     tally = ErrorTally(plant.runs, n)
-    steps = round(duration / dt) + 1
+    steps = _steps(duration, dt)
     # A diverging run turns NaN/inf without disturbing the others (every operation is per
     # run); the tally finds it at the end.
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
@@ -285,7 +292,7 @@ def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float 
                 progress(k / steps)
     if progress is not None:
         progress(1.0)
-    return tally.rmse(steps), tally.within(bound) & np.isfinite(u).all(axis=1)
+    return tally.rmse(steps), tally.survivors(bound, u)
 
 
 class ErrorTally:
@@ -300,9 +307,10 @@ class ErrorTally:
         self.squares += e * e
         np.maximum(self.worst, np.abs(e), out=self.worst)  # maximum propagates NaN
 
-    def within(self, bound: np.ndarray) -> np.ndarray:
-        """Which runs kept every |e| below ``bound`` (per joint) at every step, (runs,)."""
-        return np.all(self.worst < bound, axis=1)
+    def survivors(self, bound: np.ndarray, last_u: np.ndarray) -> np.ndarray:
+        """Which runs kept every |e| below ``bound`` (per joint) at every step and ended with
+        a finite input ``last_u`` (runs, n) (one no later error could show), shape (runs,)."""
+        return np.all(self.worst < bound, axis=1) & np.isfinite(last_u).all(axis=1)
 
     def rmse(self, steps: int) -> np.ndarray:
         """RMSE per run and joint over ``steps`` steps."""

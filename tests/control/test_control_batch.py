@@ -88,16 +88,19 @@ def test_nominal_model_fused_and_batched_forms_agree():
         np.testing.assert_allclose(bias[r], b, rtol=1e-12, atol=1e-9)
 
 
-def test_step_with_the_models_terms_given_equals_the_step_that_evaluates_them():
-    from umac_ctrl.mechanism import by_side, side_terms_array
+def test_step_with_the_models_terms_from_the_plant_equals_the_step_that_evaluates_them():
+    from hil_sim.batch import BatchPlant
+    from hil_sim.simulation import PlantSim
 
-    model = NominalModel(CFG.machine.geometry, CFG.machine.masses)
+    plant = BatchPlant(CFG.machine, CFG.plant, runs=RUNS, seed=2)
+    model = plant.nominal_model()
     gains = controller_kwargs(CFG, "iftstsmc")
     a, b = (BatchController(make_controller("iftstsmc", 6, model, 1e-3, **gains), RUNS, model)
             for _ in range(2))
     rng = np.random.default_rng(4)
     for k in range(20):
         t, q, dq, q_ref, dq_ref, ddq_ref = _inputs(rng, k)
-        terms = side_terms_array(model.params, *by_side(q), *by_side(dq))
-        np.testing.assert_array_equal(b.step(t, q, dq, q_ref, dq_ref, ddq_ref, terms),
+        sim = PlantSim(plant, q, dq)  # the plant's state list for these (q, q̇)
+        terms = plant.model_terms(sim.x, model.params)
+        np.testing.assert_array_equal(b.step(t, sim.q, sim.dq, q_ref, dq_ref, ddq_ref, terms),
                                       a.step(t, q, dq, q_ref, dq_ref, ddq_ref))

@@ -175,9 +175,16 @@ def test_a_host_line_during_a_line_by_line_download_goes_into_the_open_buffer(co
     assert control(cmd="command", line="P78")["reply"] == "0\r\x06"
 
 
-def test_lines_must_be_a_list(control):
-    answer = control(cmd="command", lines="VER")
-    assert answer["ok"] is False and "list" in answer["error"]
+def test_lines_stop_at_the_first_refused_one(control):
+    replies = control(cmd="command", lines=["P79=1", "NOSUCHCOMMAND", "P79=2"])["replies"]
+    assert len(replies) == 2 and replies[1].startswith("\x07ERR")
+    assert control(cmd="command", line="P79")["reply"] == "1\r\x06"
+
+
+@pytest.mark.parametrize("req", [{"lines": "VER"}, {"lines": ["VER"], "line": "VER"}])
+def test_lines_must_be_a_list_and_alone(control, req):
+    answer = control(cmd="command", **req)
+    assert answer["ok"] is False and "lines (a list)" in answer["error"]
 
 
 @pytest.mark.parametrize(

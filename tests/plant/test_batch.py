@@ -76,12 +76,12 @@ def test_model_terms_are_the_models_kernel_at_the_state(cfg):
     got = batch.model_terms(sim.x, model.params)
     want = side_terms_array(model.params, *by_side(sim.q), *by_side(sim.dq))
     assert len(got) == len(want) == 17
-    for g, w in zip(got, want, strict=True):
-        np.testing.assert_allclose(g, w, rtol=1e-15, atol=0.0)
+    for g, w in zip(got, want, strict=True):  # M33 is one float for the model: broadcast it
+        np.testing.assert_array_equal(g, np.broadcast_to(w, np.shape(g)))
 
 
 def test_the_shared_kernel_leaves_the_plant_unchanged(cfg):
-    """Stepping with model_terms before each step gives the same trajectory as without."""
+    """Stepping with model_terms before each step gives the very trajectory as without."""
     _, sim_a = _moving_batch(cfg)
     b, sim_b = _moving_batch(cfg)
     params = b.nominal_model().params
@@ -90,8 +90,8 @@ def test_the_shared_kernel_leaves_the_plant_unchanged(cfg):
         b.model_terms(sim_b.x, params)
         sim_a.step(1e-3, tau)
         sim_b.step(1e-3, tau)
-    np.testing.assert_allclose(sim_b.q, sim_a.q, rtol=0.0, atol=1e-15)
-    np.testing.assert_allclose(sim_b.dq, sim_a.dq, rtol=0.0, atol=1e-12)
+    np.testing.assert_array_equal(sim_b.q, sim_a.q)
+    np.testing.assert_array_equal(sim_b.dq, sim_a.dq)
 
 
 def test_terms_for_one_state_are_not_used_for_another(cfg):
@@ -107,10 +107,14 @@ def test_terms_for_one_state_are_not_used_for_another(cfg):
 def test_new_coefficients_void_the_shared_kernel(cfg):
     batch, sim = _moving_batch(cfg)
     tau = batch.inputs(np.zeros((4, 6)))
-    batch.model_terms(sim.x, batch.nominal_model().params)
+    params = batch.nominal_model().params
+    batch.model_terms(sim.x, params)
     batch.coeffs = Plant(cfg.machine, cfg.plant).coeffs  # no variation any more
     fresh = BatchPlant(cfg.machine, cfg.plant, runs=4, seed=1)
     fresh.coeffs = batch.coeffs
-    for got, want in zip(batch.derivative_list(0.0, sim.x, tau),
-                         fresh.derivative_list(0.0, sim.x, tau), strict=True):
-        np.testing.assert_array_equal(got, want)
+    want = fresh.derivative_list(0.0, sim.x, tau)
+    for got, w in zip(batch.derivative_list(0.0, sim.x, tau), want, strict=True):
+        np.testing.assert_array_equal(got, w)  # not the terms kept from the old coefficients
+    batch.model_terms(sim.x, params)  # restacked with the new ones, same params object
+    for got, w in zip(batch.derivative_list(0.0, sim.x, tau), want, strict=True):
+        np.testing.assert_array_equal(got, w)

@@ -188,5 +188,5 @@ def plc_kill(ctl: Control, _pid: int) -> None:
     take in the host's cycle lines arriving meanwhile (and refuse them, ERR003).
     """
     lines = ["OPEN PLC 9 CLEAR", "CMD^K", "DISABLE PLC 9", "CLOSE", "ENABLE PLC 9"]
-    for line, reply in zip(lines, ctl.commands(lines), strict=True):
-        assert "ERR" not in reply, (line, reply)
+    replies = ctl.commands(lines)
+    assert len(replies) == len(lines) and not any("ERR" in r for r in replies), replies

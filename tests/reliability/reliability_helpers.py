@@ -60,7 +60,8 @@ class Control:
         return self.request(cmd="command", line=line)["reply"]
 
     def commands(self, lines: list[str]) -> list[str]:
-        """Run command lines back to back, no host line between them (a download)."""
+        """Run command lines back to back, no host line between them (a download); the
+        replies up to and including the first refused line."""
         return self.request(cmd="command", lines=lines)["replies"]
 
     def close(self) -> None:

@@ -3,6 +3,7 @@
 import itertools
 
 import numpy as np
+import pytest
 
 from umac_ctrl.config import override
 from umac_ctrl.simulation import simulate_batch, simulate_run
@@ -82,9 +83,21 @@ def test_error_tally_marks_a_run_that_left_its_bound_or_went_nan():
     tally.add(np.array([[0.1, 0.2], [5.0, 0.0], [0.3, 0.1]]))  # run 1 leaves its bound ...
     tally.add(np.array([[0.1, 0.2], [0.0, 0.0], [np.nan, 0.1]]))  # ... comes back; run 2 NaN
     tally.add(np.array([[0.1, 0.2], [0.0, 0.0], [0.3, 0.1]]))  # and run 2 looks fine again
-    np.testing.assert_array_equal(tally.within(bound), [True, False, False])
+    finite = np.zeros((3, 2))
+    np.testing.assert_array_equal(tally.survivors(bound, finite), [True, False, False])
+    last = finite.copy()
+    last[0, 1] = np.inf  # run 0's last input: no error after it will show the blow-up
+    np.testing.assert_array_equal(tally.survivors(bound, last), [False, False, False])
     np.testing.assert_allclose(tally.rmse(3)[0], [0.1, 0.2])
     assert np.isnan(tally.rmse(3)[2, 0])
+
+
+@pytest.mark.parametrize("duration", [-0.1, float("nan")])
+def test_a_negative_or_nan_duration_is_refused(cfg, duration):
+    with pytest.raises(ValueError, match="duration"):
+        simulate_batch(cfg, "pd", runs=2, duration=duration)
+    with pytest.raises(ValueError, match="duration"):
+        simulate_run(cfg, "pd", duration=duration)
 
 
 def test_a_batch_whose_runs_all_diverge_reports_them_without_a_table_of_numbers(cfg):

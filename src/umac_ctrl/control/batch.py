@@ -24,10 +24,6 @@ class BatchDynamicsModel(Protocol):
         """(M̂(q)·v, bias(q, q̇)) per run, each (runs, n), for arrays of shape (runs, n)."""
         ...
 
-    def terms_times(self, terms: Any, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The same from the model's terms at (q, q̇), evaluated beforehand."""
-        ...
-
 
 class BatchController:
     """``runs`` copies of ``law`` (built by ``make_controller``), each with its own state.
@@ -54,7 +50,8 @@ class BatchController:
         """τ_k of every run; q, q̇ of shape (runs, n), references (n,) or (runs, n).
 
         ``terms``, if given, are the model's kernel terms at (q, q̇), evaluated by the caller
-        (``hil_sim.batch.BatchPlant.model_terms`` does so along with the plant's own).
+        (``hil_sim.batch.BatchPlant.model_terms`` does so along with the plant's own); the
+        model must then have ``terms_times(terms, v)``, as ``NominalModel`` has.
         """
         v = self.law._batch_law(self._state, q, dq, q - q_ref, dq - dq_ref, ddq_ref)
         mv, bias = (self._model.batch_mass_times(q, dq, v) if terms is None
