@@ -51,6 +51,22 @@ def test_a_difference_is_judged_by_stepping_cycle_by_cycle(tmp_path):
     assert result.max_abs_deviation == pytest.approx(1e-9, rel=1e-3)
 
 
+def test_a_difference_in_a_log_of_another_version_says_so(tmp_path):
+    from umac_ctrl import __version__
+    from umac_ctrl.commands.replay import version_note
+    from umac_ctrl.logs.replay import replay
+
+    log = _run(tmp_path / "run.mcap")
+    assert log.metadata["environment"]["umac_ctrl"] == __version__
+    assert version_note(replay(log)) is None  # identical: nothing to explain
+    log.control["u_raw"][10, 0] += 1e-12
+    assert version_note(replay(log)) is None  # same version: the difference is real
+    log.metadata["environment"]["umac_ctrl"] = "0.0.1"
+    result = replay(log)
+    assert result.written_by == "0.0.1"
+    assert f"umac_ctrl 0.0.1, this is {__version__}" in version_note(result)
+
+
 def test_replay_goes_on_past_cycles_the_scheduler_skipped(tmp_path, capsys):
     # A late deadline is skipped, not caught up: the cycle index jumps, but no row was dropped
     # and the controller was stepped once per logged row, so replay must cover every row.

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from umac_ctrl import __version__
 from umac_ctrl.cli import EXIT_FAILED, EXIT_OK
 from umac_ctrl.logs.reader import read_log
-from umac_ctrl.logs.replay import replay
+from umac_ctrl.logs.replay import ReplayResult, replay
 from umac_ctrl.logs.runinfo import log_metrics, logged_config
 
 
@@ -21,6 +22,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gains", type=Path, metavar="FILE",
                         help="YAML/JSON gain overrides (an open-loop counterfactual)")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+def version_note(result: ReplayResult) -> str | None:
+    """Why a log of another umac_ctrl version may not replay bit for bit, if it is one."""
+    if result.identical or result.counterfactual or result.written_by == __version__:
+        return None
+    return (f"the log was written by umac_ctrl {result.written_by}, this is {__version__}: "
+            "a controller that computes in another order differs in the last bits")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,4 +64,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"max_abs_deviation {result.max_abs_deviation!r}; first difference at cycle "
               f"{diff.cycle} (t = {diff.t!r} s), {diff.field}[{diff.joint}]: logged "
               f"{diff.logged!r}, replayed {diff.replayed!r}")
+        note = version_note(result)
+        if note:
+            print(note)
     return EXIT_OK if ok else EXIT_FAILED

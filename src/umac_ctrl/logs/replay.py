@@ -59,6 +59,7 @@ class ReplayResult:
     replay_s: float  # wall time of the controller's computation
     duration_s: float  # nominal time covered
     method: str  # "sequence" (all cycles at once) or "steps" (cycle by cycle)
+    written_by: str  # the umac_ctrl version that wrote the log ("unknown" if not recorded)
 
     @property
     def identical(self) -> bool:
@@ -204,4 +205,5 @@ def _compare(log: RunLog, name: str, counterfactual: bool, rows: np.ndarray,
     return ReplayResult(controller=name, logged_controller=log.run["controller"],
                         counterfactual=counterfactual, cycles=len(rows), max_abs_deviation=worst,
                         first_difference=diff, gap_at=gap_at, replay_s=elapsed,
-                        duration_s=duration, method=method)
+                        duration_s=duration, method=method,
+                        written_by=log.metadata.get("environment", {}).get("umac_ctrl", "unknown"))
