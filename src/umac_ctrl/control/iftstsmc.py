@@ -105,7 +105,8 @@ class Iftstsmc(TwistingController):
         return v
 
     def _batch_state(self, runs: int) -> dict[str, Any]:
-        """The constants, {"w": zeros (runs, n), "rbf": networks with Ŵ₀ in every run}."""
+        """{"cols": the tiled constants, "w": zeros (runs, n), "rbf": networks with Ŵ₀ in
+        every run}."""
         return {**super()._batch_state(runs), "rbf": self._rbf.for_runs(runs)}
 
     def _batch_law(self, state, q, dq, e, de, ddq):

@@ -70,7 +70,7 @@ class TwistingController(Controller):
         self._w = self._state_array(snap, "w", (self.n,)).tolist()
 
     def _batch_state(self, runs: int) -> dict[str, Any]:
-        """The constants and {"w": zeros (runs, n)}."""
+        """{"cols": the tiled constants, "w": zeros (runs, n)}."""
         return {**super()._batch_state(runs), "w": np.zeros((runs, self.n))}
 
     def _w_sequence(self, wdot: np.ndarray) -> np.ndarray:
