@@ -17,6 +17,7 @@ from hil_sim.framing import format_value
 from hil_sim.memory import read_m, read_raw, status_words, write_m
 from hil_sim.plc import (
     AXES,
+    VAR_LIMITS,
     PmacSyntaxError,
     Scanner,
     compile_buffer,
@@ -24,7 +25,6 @@ from hil_sim.plc import (
     parse_expr,
     parse_int_list,
     parse_statements,
-    parse_var_index,
 )
 from hil_sim.servo import close_loop, kill
 from hil_sim.state import (
@@ -68,6 +68,8 @@ class Port:
 
 
 def _strip_comment(line: str) -> str:
+    if ";" not in line:
+        return line  # no comment: the cycle line, every millisecond
     in_str = False
     for i, ch in enumerate(line):
         if ch == '"':
@@ -207,7 +209,7 @@ class Interpreter:
             self._command(port, sc, out)
 
     def _command(self, port: Port, sc: Scanner, out: list[str]) -> None:
-        sc.ws()
+        # _commands has just skipped the blanks (at_end).
         c = sc.up[sc.i : sc.i + 1]
         if c == "#":
             sc.i += 1
@@ -225,12 +227,14 @@ class Interpreter:
                 raise CommandError(3)
             port.cs = n
             return
-        words = _KEYWORDS_BY_LETTER.get(c)
+        after = sc.up[sc.i + 1 : sc.i + 2]
+        # Every keyword goes on with a letter or '$' (a test holds it to that), so a one-letter
+        # command, most of a cycle line, skips the keyword scan.
+        words = _KEYWORDS_BY_LETTER.get(c) if after.isalpha() or after == "$" else None
         word = sc.accept(*words) if words else None
         if word:
             _KEYWORDS[word](self, port, sc, out)
             return
-        after = sc.up[sc.i + 1 : sc.i + 2]
         if c in "IPQM" and (after.isdigit() or after == "("):
             sc.i += 1
             self._variable(port, c, sc, out)
@@ -249,19 +253,21 @@ class Interpreter:
 
     # ------------------------------------------------------------------ variables
     def _variable(self, port: Port, letter: str, sc: Scanner, out: list[str]) -> None:
-        index = parse_var_index(sc, letter)
-        if index.const is None:
-            raise CommandError(3)  # computed indices only inside programs
-        first = int(index.const)
+        first = sc.integer()
+        if first is None or first >= VAR_LIMITS[letter]:
+            raise CommandError(3)  # out of range, or a computed index: only inside programs
         last = first
-        if sc.accept(".."):
+        nxt = sc.peek()  # one look decides between a range, a definition, a write and a read
+        if nxt == "." and sc.accept(".."):
             last = sc.need_int()
             if last < first or last >= 8192:
                 raise CommandError(3)
-        if letter == "M" and sc.accept("->"):
+            nxt = sc.peek()
+        if letter == "M" and nxt == "-" and sc.accept("->"):
             self._mdef(first, last, sc, out)
             return
-        if sc.accept("="):
+        if nxt == "=":
+            sc.i += 1
             value = self._value(sc, port)
             for n in range(first, last + 1):
                 self.set_var(port, letter, n, value)
@@ -512,13 +518,13 @@ def _m_jog(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
 
 
 def _signed_number(sc: Scanner) -> float | None:
-    neg = sc.accept("-")
-    if not neg:
-        sc.accept("+")
+    sign = sc.peek()
+    if sign in ("-", "+"):
+        sc.i += 1
     v = sc.number()
     if v is None:
         return None
-    return -v if neg else v
+    return -v if sign == "-" else v
 
 
 def _m_open_loop(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:

@@ -25,7 +25,8 @@ _INT = re.compile(r"\d+")
 _FUNCS = ("ATAN2", "ASIN", "ACOS", "ATAN", "SQRT", "SIN", "COS", "TAN", "ABS", "INT", "EXP", "LN")
 _CMP = (("!=", "!="), ("<>", "!="), ("!>", "<="), ("!<", ">="), (">=", ">="), ("<=", "<="),
         ("==", "=="), ("=", "=="), (">", ">"), ("<", "<"))  # fmt: skip
-_VAR_LIMITS = {"I": 8192, "P": 8192, "Q": 8192, "M": 8192}
+#: One past the highest number of each variable kind.
+VAR_LIMITS = {"I": 8192, "P": 8192, "Q": 8192, "M": 8192}
 
 
 class PmacSyntaxError(ValueError):
@@ -130,13 +131,13 @@ def parse_var_index(sc: Scanner, letter: str) -> Expr:
     """The index after I/P/Q/M: a number, or a parenthesised expression."""
     n = sc.integer()
     if n is not None:
-        if n >= _VAR_LIMITS[letter]:
+        if n >= VAR_LIMITS[letter]:
             raise PmacSyntaxError(3, f"{letter}{n} out of range")
         return _num(n)
     if sc.accept("("):
         e = parse_expr(sc)
         sc.expect(")")
-        return Expr(f"_ix({e.src}, {_VAR_LIMITS[letter]})")
+        return Expr(f"_ix({e.src}, {VAR_LIMITS[letter]})")
     raise PmacSyntaxError(3, f"expected a {letter}-variable number")
 
 
@@ -175,7 +176,7 @@ def _primary(sc: Scanner) -> Expr:
             return Expr(f"F_ATAN2({a.src}, {b.src})")
         sc.expect(")")
         return Expr(f"F_{f}({a.src})")
-    if c in _VAR_LIMITS:
+    if c in VAR_LIMITS:
         sc.accept(c)
         return Expr(var_read(c, parse_var_index(sc, c)))
     raise PmacSyntaxError(3, f"expected a value at column {sc.i + 1}")
@@ -331,7 +332,7 @@ def _statement(sc: Scanner, motion: bool) -> list[Stmt]:
         if stmt is not None:
             return [stmt]
     letter = sc.peek()
-    if letter in _VAR_LIMITS:
+    if letter in VAR_LIMITS:
         sc.accept(letter)
         index = parse_var_index(sc, letter)
         if not sc.accept("==", "="):

@@ -67,12 +67,32 @@ def ok(*lines: str) -> bytes:
         (["ENABLE PLC 1"], "RHY:$003101", ok("000000")),
         ([], "&1??", ok("000000000000000000")),
         ([], "%50 %", ok("50")),
+        ([], "P1 = 5 P1", ok("5")),  # blanks around '=' and between commands
+        ([], "P1 .. 3 = 2 P1..3", ok("2", "2", "2")),
+        ([], "P1. .3", b"0\r" + err(3)),  # P1 read; but no blank inside '..'
+        ([], "P1..3 = 2 P3 P1", ok("2", "2")),
+        ([], "P(1)", err(3)),  # a computed index: only inside programs
+        ([], "M7 -> X:$0000B0,18,1 M7->", ok("X:$0000B0,18,1")),
+        ([], "#1 -> 1000X #1->", ok("1000X")),
+        ([], "#1O+10 #2O - 3 #1?#2?", ok("8C2000000000", "8C2000000000")),
+        ([], "#1O-", err(3)),
+        ([], "P1=7 ; P1=8", ok()),  # a comment runs to the end of the line
+        (["P1=7 ;P1=8"], "P1", ok("7")),
+        ([], "P1=1 Y", err(3)),  # a one-letter command that is no command
+        ([], "VERP1", ok("1.947  ", "0")),  # a keyword, then the next command
     ],
 )
 def test_command_line(emu, setup, line, reply):
     for s in setup:
         assert emu.command(s)[-1:] == b"\x06", s
     assert emu.command(line) == reply
+
+
+def test_every_keyword_goes_on_with_a_letter_or_dollar():
+    """The interpreter tries keywords only where the second character allows one."""
+    from hil_sim.interpreter import _KEYWORDS
+
+    assert all(w[1].isalpha() or w[1] == "$" for w in _KEYWORDS)
 
 
 def test_wired_motors_carry_a_commissioned_loop(emu):
