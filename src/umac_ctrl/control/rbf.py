@@ -25,13 +25,11 @@ def default_centres(m: int = 5) -> np.ndarray:
 def _sum_centres(terms: np.ndarray) -> np.ndarray:
     """Σ_j terms[j], added strictly in order j = 0, 1, …, whatever the shape.
 
-    np.add.reduce would sum pairwise where the centre axis ends up innermost (one joint, many
-    centres), which would break the bitwise agreement between a step and a sequence.
+    A running sum is in order by definition; np.add.reduce sums pairwise where the centre
+    axis ends up innermost (one joint, many centres), which would break the bitwise
+    agreement between a step and a sequence.
     """
-    total = terms[0].copy()
-    for row in terms[1:]:
-        total += row
-    return total
+    return np.add.accumulate(terms, axis=0)[-1]
 
 
 class RbfNetworks:
