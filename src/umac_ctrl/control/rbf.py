@@ -11,6 +11,7 @@ m whole arrays in order, the same for one state, a batch or a sequence.
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import numpy as np
@@ -22,14 +23,19 @@ def default_centres(m: int = 5) -> np.ndarray:
     return np.column_stack([xi, xi])
 
 
-def _sum_centres(terms: np.ndarray) -> np.ndarray:
-    """Σ_j terms[j], added strictly in order j = 0, 1, …, whatever the shape.
+def _add_rows(terms: np.ndarray) -> np.ndarray:
+    """Σ_j terms[j] for rows of more than one element: numpy's inner loop then runs along
+    the row, so the rows are added whole, in order j = 0, 1, …"""
+    return np.add.reduce(terms, axis=0)
 
-    A running sum is in order by definition; np.add.reduce sums pairwise where the centre
-    axis ends up innermost (one joint, many centres), which would break the bitwise
-    agreement between a step and a sequence.
-    """
-    return np.add.accumulate(terms, axis=0)[-1]
+
+def _add_in_order(terms: np.ndarray) -> np.ndarray:
+    """Σ_j terms[j] in order j = 0, 1, … for rows of one element, where np.add.reduce would
+    make the centre axis its inner loop and sum it pairwise from eight centres on."""
+    total = terms[0].copy()
+    for row in terms[1:]:
+        total += row
+    return total
 
 
 class RbfNetworks:
@@ -68,6 +74,8 @@ class RbfNetworks:
         self._q_center, self._q_span, self._v_span = (
             np.ascontiguousarray(np.broadcast_to(v, lead)) for v in (q_center, q_span, v_span))
         self.h = np.zeros(shape)
+        # The sum over centres must be in order for a step to match a sequence bit for bit.
+        self._sum_centres = _add_rows if math.prod(lead) > 1 else _add_in_order
         self._z0, self._z1 = np.zeros(lead), np.zeros(lead)
         self._d = np.zeros(shape)
         self._tmp = np.zeros(shape)
@@ -86,7 +94,7 @@ class RbfNetworks:
         np.divide(d, self._neg_two_b2, out=d)
         np.exp(d, out=h)
         np.multiply(self._w, h, out=tmp)
-        return _sum_centres(tmp)
+        return self._sum_centres(tmp)
 
     def sequence(self, q: np.ndarray, dq: np.ndarray, coef: np.ndarray,
                  w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -104,15 +112,15 @@ class RbfNetworks:
         np.multiply(run.h[:, :-1], coef[:-1], out=run._w[:, 1:])
         np.add.accumulate(run._w, axis=1, out=run._w)
         # Sums over the centres, row after row, as the steps take them.
-        fhat = _sum_centres(run._w * run.h)
-        norms = np.sqrt(_sum_centres(run._w * run._w))
+        fhat = run._sum_centres(run._w * run.h)
+        norms = np.sqrt(run._sum_centres(run._w * run._w))
         if (norms[1:] > w_max).any():
             return None
         return fhat, norms
 
     def norms(self) -> np.ndarray:
         """‖Ŵ_i‖ per joint (a new array)."""
-        return np.sqrt(_sum_centres(self._w * self._w))
+        return np.sqrt(self._sum_centres(self._w * self._w))
 
     def adapt(self, coef: Any, leak: np.ndarray | None, w_max: np.ndarray) -> np.ndarray:
         """Forward-Euler update with the ``h`` of the last :meth:`activate`, then projection.
