@@ -100,6 +100,7 @@ class RbfNetworks:
                  w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """f̂ and ‖Ŵ‖ (each (K, n)) at each of K successive activate/adapt steps without
         leakage, bit for bit as those steps give them; the weights stay as they are.
+
         ``coef`` (K, n) holds each step's coefficients. None if a step's projection would act.
         """
         run = copy.copy(self)
