@@ -50,6 +50,11 @@ class Method:
 
 METHODS = {"rk4": Method(rk4_step, 2.785), "midpoint": Method(midpoint_step, 2.0)}
 
+#: The scheme the emulated plant is stepped with, by ``simulate`` at the controller period and
+#: by the emulator at its servo tick: halving a 1-ms step changes the tracking metrics by far
+#: less than 1 % (tests/simulate/test_step_halving.py), at half the cost of RK4.
+PLANT_METHOD = "midpoint"
+
 
 def substeps(h: float, max_step: float) -> int:
     """How many equal substeps split h so that none exceeds max_step."""

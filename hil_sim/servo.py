@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from hil_sim.drives import Amplifiers, Encoders
+from hil_sim.integrators import PLANT_METHOD
 from hil_sim.plant import Plant
 from hil_sim.simulation import PlantSim
 from hil_sim.state import ControllerState, Motor, MotorMode
@@ -124,7 +125,7 @@ class WiredPlant:
         dq0: Sequence[float],
     ) -> None:
         self.plant = Plant(machine, plant_cfg, seed=seed)
-        self.sim = PlantSim(self.plant, q0, dq0)
+        self.sim = PlantSim(self.plant, q0, dq0, method=PLANT_METHOD)
         self.amps = Amplifiers(machine, plant_cfg)
         self.encoders = Encoders(machine, plant_cfg)
         self.motors = [int(j.motor) for j in machine.joints]

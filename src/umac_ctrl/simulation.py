@@ -26,6 +26,7 @@ import numpy as np
 
 from hil_sim.batch import BatchPlant
 from hil_sim.drives import Amplifiers, Encoders
+from hil_sim.integrators import PLANT_METHOD
 from hil_sim.plant import Plant
 from hil_sim.simulation import PlantSim
 from umac_ctrl.config import controller_kwargs
@@ -34,10 +35,6 @@ from umac_ctrl.control.batch import BatchController
 from umac_ctrl.control.metrics import tracking_metrics
 from umac_ctrl.mechanism import KinematicsError
 from umac_ctrl.trajectory import Trajectory, trajectory_from_config
-
-#: The plant's integration scheme: halving its 1-ms step changes the tracking metrics by far
-#: less than 1 % (tests/simulate/test_step_halving.py), at half the cost of RK4.
-PLANT_METHOD = "midpoint"
 
 #: A run whose |e| exceeds this multiple of safety.following_error_limit has diverged.
 DIVERGENCE_FACTOR = 100.0
