@@ -75,6 +75,19 @@ def test_sequence_is_bit_identical_for_few_joints_and_many_centres(n):
         np.testing.assert_array_equal(got[key], want, err_msg=key)
 
 
+def test_sequence_computes_nothing_from_uninitialised_memory():
+    """Freed blocks full of signalling NaNs are what a fresh np.empty may hand out next: the
+    sequence must not multiply by any of it (an FP exception under errstate "raise")."""
+    inputs = recorded(seed=1, steps=50)
+    ctrl = make_controller("iftstsmc", 6, IdentityModel(6), 1e-3)
+    junk = [np.zeros((5, 50, 6)).view(np.uint64) for _ in range(12)]
+    for block in junk:
+        block[:] = 0x7FF0000000000001  # a signalling NaN
+    del block, junk
+    with np.errstate(all="raise"):
+        assert ctrl.sequence(*inputs) is not None
+
+
 def test_sequence_starts_from_the_current_state():
     model = models()["nominal"]
     gains = controller_kwargs(CFG, "iftstsmc")

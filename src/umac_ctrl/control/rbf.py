@@ -106,7 +106,7 @@ class RbfNetworks:
         run = copy.copy(self)
         m, n = self._w.shape
         run._allocate((m, len(q), n))
-        run._w = np.empty((m, len(q), n))
+        run._w = np.zeros((m, len(q), n))  # activate multiplies by it: no garbage, no NaN
         run.activate(q, dq)  # fills run.h, the very ufunc sequence of each step
         # Ŵ before each step: Ŵ₀, then the running sum of the steps' increments, in order.
         run._w[:, 0] = self._w
