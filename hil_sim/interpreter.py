@@ -260,7 +260,7 @@ class Interpreter:
         nxt = sc.peek()  # one look decides between a range, a definition, a write and a read
         if nxt == "." and sc.accept(".."):
             last = sc.need_int()
-            if last < first or last >= 8192:
+            if last < first or last >= VAR_LIMITS[letter]:
                 raise CommandError(3)
             nxt = sc.peek()
         if letter == "M" and nxt == "-" and sc.accept("->"):
