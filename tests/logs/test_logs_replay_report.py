@@ -102,6 +102,8 @@ def test_replay_of_another_controller_is_a_counterfactual(runs, capsys):
 
 
 def test_report_on_one_and_three_logs(runs, tmp_path):
+    pytest.importorskip("matplotlib", reason="the figures need the plot extra (the test extra "
+                        "brings it: pip install -e '.[test]')")
     for chosen in (runs[:1], runs):
         out = tmp_path / f"report{len(chosen)}"
         # a child process: matplotlib keeps its font files open for the life of a process
