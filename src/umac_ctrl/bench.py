@@ -4,7 +4,15 @@
 measures each figure directly with ``time.perf_counter_ns`` through the project's public APIs
 and prints one table: figure, target, measured, pass/fail, plus the machine it ran on. A figure
 whose prerequisites are missing (a part not installed, a port that cannot be opened) is reported
-as ``n/a (reason)``. Exit code 0 when every measured figure meets its target, 1 otherwise.
+as ``n/a (reason)``. Exit code 0 when every measured figure meets its target, 1 otherwise (also
+when SIGINT or SIGTERM stopped it: the figures measured so far are printed, nothing more runs).
+
+Machines differ 2-3x per Python operation, so the CPU-bound figures are judged against a
+calibration measured just before each of them (`calibrate`: a fixed pure-Python workload and a
+bare loopback UDP round trip). Micro-benchmarks are reported as a ratio to the workload's time
+("cal"), with the target as a ratio; whole-run figures (simulate, Monte Carlo, replay) are
+scaled to the reference machine the absolute targets were set on (`REFERENCE_CAL_US`). Real-time
+figures (the emulator's clock, the loops) stay absolute: real time is absolute.
 
 Real-time figures (emulator clock, loop) start ``umac-ctrl emulator`` as a separate process on
 free loopback ports, exactly as ``dry-run`` does.
@@ -18,6 +26,7 @@ import json
 import os
 import platform
 import select
+import signal
 import socket
 import statistics
 import sys
@@ -38,6 +47,15 @@ MOTORS = [1, 2, 3, 4, 5, 6]
 
 class Unavailable(Exception):
     """A figure's prerequisite is missing; the reason is printed as ``n/a (reason)``."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: the bench stops at once (not an ``Exception``, so that no
+    figure's error handling turns it into an n/a row)."""
+
+    def __init__(self, signame: str) -> None:
+        super().__init__(signame)
+        self.signame = signame
 
 
 @dataclass(frozen=True)
@@ -72,14 +90,27 @@ class Measurement:
 
 
 @dataclass(frozen=True)
+class Calibration:
+    """This machine's speed, measured in the same run as the figures it scales."""
+
+    python_us: float  # median time of `python_workload`
+    rtt_us: float  # median bare loopback UDP round trip of the cycle's bytes
+
+    @property
+    def slowdown(self) -> float:
+        """How many times slower than the reference machine per Python operation."""
+        return self.python_us / REFERENCE_CAL_US
+
+
+@dataclass(frozen=True)
 class Figure:
-    """A named measurement with its target; ``run(quick)`` returns a Measurement."""
+    """A named measurement with its target; ``run(quick, cal)`` returns a Measurement."""
 
     name: str
     title: str
     target: str
     unit: str
-    run: Callable[[bool], Measurement]
+    run: Callable[[bool, Calibration], Measurement]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -109,14 +140,68 @@ def _at_most(limit: float) -> Callable[[float], bool]:
     return lambda x: x <= limit
 
 
-def _timed_figure(limit_us: float, make: Callable[[], Callable[[], object]], n_full: int,
-                  n_quick: int) -> Callable[[bool], Measurement]:
-    """A figure that is the median cost of one call, with an upper limit in µs."""
+# ---------------------------------------------------------------------------------------------
+# Calibration
 
-    def run(quick: bool) -> Measurement:
+# The workload's median time on the Intel Xeon VM where the absolute targets were set
+# (2026-12-14). That machine is gone; the value is estimated from five micro-benchmarks measured
+# there and, on 2026-12-17, on a 2-core AMD EPYC VM in the same run as this workload there
+# (29 us): that machine was a median 1.7x slower (control steps 1.6-1.7x, plant derivative 1.8x,
+# codec 1.75x, emulator cycle 1.7x), hence 29 / 1.7 = 17 us. A ratio target is the old absolute
+# target divided by it: e.g. control step ftstsmc <= 15 us -> <= 0.9 cal.
+REFERENCE_CAL_US = 17.0
+
+
+def python_workload() -> float:
+    """A fixed mix of what one control cycle does in the interpreter: float arithmetic, list
+    and dict access, a branch, number formatting and parsing (about 30 us on the AMD VM)."""
+    acc = 0.0
+    xs = [0.001 * i for i in range(48)]
+    gains = {"k": 1.5}
+    for _ in range(4):
+        for x in xs:
+            acc = acc * 0.999 + x * x - gains["k"] * 1e-3
+            if acc > 1e6:
+                acc = 0.0
+    text = ",".join(f"{x:.3f}" for x in xs[:24])
+    return acc + len(text.split(",")) + float(text[:5])
+
+
+def bare_udp_round_trip_us(n: int) -> float:
+    """Median round trip of the cycle's bytes to an in-process loopback UDP echo peer."""
+    from umac_ctrl.pmac.codec import encode_getresponse
+
+    peer = EchoPeer("udp")
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as bare:
+            bare.connect(("127.0.0.1", peer.port))
+            packet = encode_getresponse(b"P1000")
+
+            def round_trip() -> None:
+                bare.send(packet)
+                bare.recv(4096)
+
+            return median_us(round_trip, n)
+    finally:
+        peer.close()
+
+
+def calibrate(quick: bool = False) -> Calibration:
+    """The calibration, measured now (a fraction of a second)."""
+    return Calibration(median_us(python_workload, 500 if quick else 3_000),
+                       bare_udp_round_trip_us(200 if quick else 1_000))
+
+
+def _timed_figure(limit_cal: float, make: Callable[[], Callable[[], object]], n_full: int,
+                  n_quick: int) -> Callable[[bool, Calibration], Measurement]:
+    """A micro-benchmark: the median cost of one call as a ratio to the calibration workload,
+    with an upper limit in those units."""
+
+    def run(quick: bool, cal: Calibration) -> Measurement:
         fn = make()
-        value = median_us(fn, n_quick if quick else n_full)
-        return Measurement(value, value <= limit_us)
+        value_us = median_us(fn, n_quick if quick else n_full)
+        ratio = value_us / cal.python_us
+        return Measurement(ratio, ratio <= limit_cal, f"{value_us:.1f} us")
 
     return run
 
@@ -192,8 +277,8 @@ def _emulator_cycle() -> Callable[[], object]:
     return lambda: emu.handle_request(packets[next(k) % 1000])
 
 
-def _log_handoff() -> Callable[[bool], Measurement]:
-    def run(quick: bool) -> Measurement:
+def _log_handoff(limit_cal: float) -> Callable[[bool, Calibration], Measurement]:
+    def run(quick: bool, cal: Calibration) -> Measurement:
         from umac_ctrl.logs import RunLogger
 
         n = 5_000 if quick else 50_000
@@ -203,16 +288,18 @@ def _log_handoff() -> Callable[[bool], Measurement]:
                                      metadata={}, queue_size=2 * n)
             try:
                 logger.row()[:] = np.random.default_rng(0).standard_normal(logger.layout.width)
-                value = median_us(logger.commit, n)
+                value_us = median_us(logger.commit, n)
                 dropped = logger.dropped
             finally:
                 logger.close("benchmark")
-        return Measurement(value, value <= 10.0 and dropped == 0, f"{dropped} dropped")
+        ratio = value_us / cal.python_us
+        return Measurement(ratio, ratio <= limit_cal and dropped == 0,
+                           f"{value_us:.2f} us, {dropped} dropped")
 
     return run
 
 
-def _simulate_cycle(quick: bool) -> Measurement:
+def _simulate_cycle(quick: bool, cal: Calibration) -> Measurement:
     from umac_ctrl.simulation import simulate_run
 
     cfg = _config()
@@ -222,12 +309,14 @@ def _simulate_cycle(quick: bool) -> Measurement:
         t0 = time.perf_counter_ns()
         res = simulate_run(cfg, "iftstsmc")
         walls.append((time.perf_counter_ns() - t0) * 1e-9)
-    value = statistics.median(walls)
-    return Measurement(value, value <= 2.6 and not res.diverged,
-                       "diverged" if res.diverged else f"median of {rounds}")
+    wall = statistics.median(walls)
+    scaled = wall / cal.slowdown
+    return Measurement(scaled, scaled <= 2.6 and not res.diverged,
+                       f"{wall:.2f} s here, " + ("diverged" if res.diverged
+                                                 else f"median of {rounds}"))
 
 
-def _monte_carlo(quick: bool) -> Measurement:
+def _monte_carlo(quick: bool, cal: Calibration) -> Measurement:
     from umac_ctrl.simulation import simulate_batch, study_parts
     from umac_ctrl.trajectory import trajectory_from_config
 
@@ -238,13 +327,14 @@ def _monte_carlo(quick: bool) -> Measurement:
     res = simulate_batch(cfg, "iftstsmc", runs=runs, duration=duration)
     wall = (time.perf_counter_ns() - t0) * 1e-9
     factor = runs * duration / wall
+    scaled = factor * cal.slowdown
     diverged = int(np.count_nonzero(res.diverged))
-    return Measurement(factor, factor >= 100.0 and diverged == 0,
-                       f"{runs} runs x {duration:g} s in {wall:.1f} s on "
+    return Measurement(scaled, scaled >= 100.0 and diverged == 0,
+                       f"{factor:.0f}x here; {runs} runs x {duration:g} s in {wall:.1f} s on "
                        f"{len(study_parts(runs))} processes, {diverged} diverged")
 
 
-def _replay(quick: bool) -> Measurement:
+def _replay(quick: bool, cal: Calibration) -> Measurement:
     from umac_ctrl.config import override
     from umac_ctrl.logs.reader import read_log
     from umac_ctrl.logs.replay import replay
@@ -264,9 +354,10 @@ def _replay(quick: bool) -> Measurement:
         read_s = time.perf_counter() - t0
         result = replay(log)
     speed = result.duration_s / result.replay_s
+    scaled = speed * cal.slowdown
     whole = result.duration_s / (read_s + result.replay_s)
-    return Measurement(speed, speed >= 50.0 and result.identical,
-                       f"{result.cycles} cycles {result.method}, "
+    return Measurement(scaled, scaled >= 50.0 and result.identical,
+                       f"{speed:.0f}x here; {result.cycles} cycles {result.method}, "
                        + ("bit-identical" if result.identical else "NOT identical")
                        + f"; with reading the log {whole:.0f}x")
 
@@ -322,10 +413,10 @@ class EchoPeer:
             s.close()
 
 
-def exchange_vs_bare(kind: str) -> Callable[[bool], Measurement]:
+def exchange_vs_bare(kind: str) -> Callable[[bool, Calibration | None], Measurement]:
     """The cycle exchange over loopback ``kind`` (tcp/udp) against an echo peer, as a ratio to a
     bare socket round trip of the same bytes; the measurement also checks one request a cycle."""
-    def run(quick: bool) -> Measurement:
+    def run(quick: bool, cal: Calibration | None = None) -> Measurement:
         from umac_ctrl.pmac import CycleExchange, Pmac, open_transport
         from umac_ctrl.pmac.codec import encode_getresponse
 
@@ -385,7 +476,7 @@ def _control_request(endpoint: str, req: dict) -> dict:
         return json.loads(f.readline())
 
 
-def _emulator_realtime(quick: bool) -> Measurement:
+def _emulator_realtime(quick: bool, cal: Calibration) -> Measurement:
     """The emulator's servo clock while 1000 cycle exchanges per second arrive over UDP."""
     from umac_ctrl.pmac import CycleExchange
     from umac_ctrl.pmac.codec import encode_getresponse
@@ -443,12 +534,14 @@ def _dry_run(kind: str, seconds: float, logging: bool = True, fifo: bool = False
                                  expect_emulator=True, duration=seconds)
         finally:
             proc.stop()
+    if result.stop_reason.startswith("signal "):  # the session took the signal: stop the bench
+        raise Interrupted(result.stop_reason.removeprefix("signal "))
     if not result.loop:
         raise Unavailable(f"the run never reached the loop: {result.stop_reason}")
     return result, result.loop
 
 
-def _logging_cost(quick: bool) -> Measurement:
+def _logging_cost(quick: bool, cal: Calibration) -> Measurement:
     # Without real-time priority the miss rate of one run swings by several points on a
     # shared machine, so the runs alternate (off, on, off, on) under SCHED_FIFO if permitted.
     seconds, pairs = (5.0, 1) if quick else (20.0, 2)
@@ -465,8 +558,8 @@ def _logging_cost(quick: bool) -> Measurement:
                        f"{off:.2f} % not")
 
 
-def _loop(kind: str) -> Callable[[bool], Measurement]:
-    def run(quick: bool) -> Measurement:
+def _loop(kind: str) -> Callable[[bool, Calibration], Measurement]:
+    def run(quick: bool, cal: Calibration) -> Measurement:
         result, loop = _dry_run(kind, 5.0 if quick else 20.0)
         missed_pct = 100.0 * loop["missed_fraction"]
         p99 = loop["lateness_us"]["p99"]
@@ -483,28 +576,31 @@ def _loop(kind: str) -> Callable[[bool], Measurement]:
 # ---------------------------------------------------------------------------------------------
 # The table
 
+# Ratio targets: the old absolute targets (15, 30, 30, 20, 100, 10 us) / REFERENCE_CAL_US.
 FIGURES: tuple[Figure, ...] = (
-    Figure("control-ftstsmc", "control step, ftstsmc (6 joints)", "<= 15 us", "us",
-           _timed_figure(15.0, _controller_step("ftstsmc"), 20_000, 2_000)),
-    Figure("control-iftstsmc", "control step, iftstsmc (6 joints)", "<= 30 us", "us",
-           _timed_figure(30.0, _controller_step("iftstsmc"), 20_000, 2_000)),
-    Figure("plant-derivative", "plant derivative, both sides", "<= 30 us", "us",
-           _timed_figure(30.0, _plant_derivative, 20_000, 2_000)),
-    Figure("simulate-cycle", "simulate the 26-s cycle, iftstsmc", "<= 2.6 s wall", "s",
-           _simulate_cycle),
-    Figure("monte-carlo", "Monte Carlo --runs 64", ">= 100x real time", "x", _monte_carlo),
-    Figure("codec", "cycle codec encode+decode", "<= 20 us", "us",
-           _timed_figure(20.0, _codec_cycle, 20_000, 2_000)),
+    Figure("control-ftstsmc", "control step, ftstsmc (6 joints)", "<= 0.9 cal", "cal",
+           _timed_figure(0.9, _controller_step("ftstsmc"), 20_000, 2_000)),
+    Figure("control-iftstsmc", "control step, iftstsmc (6 joints)", "<= 1.8 cal", "cal",
+           _timed_figure(1.8, _controller_step("iftstsmc"), 20_000, 2_000)),
+    Figure("plant-derivative", "plant derivative, both sides", "<= 1.8 cal", "cal",
+           _timed_figure(1.8, _plant_derivative, 20_000, 2_000)),
+    Figure("simulate-cycle", "simulate the 26-s cycle, iftstsmc (reference-machine s)",
+           "<= 2.6 s", "s", _simulate_cycle),
+    Figure("monte-carlo", "Monte Carlo --runs 64 (reference-machine speed)",
+           ">= 100x real time", "x", _monte_carlo),
+    Figure("codec", "cycle codec encode+decode", "<= 1.2 cal", "cal",
+           _timed_figure(1.2, _codec_cycle, 20_000, 2_000)),
     Figure("exchange-tcp", "TCP exchange / bare round trip", "<= 2x", "x",
            exchange_vs_bare("tcp")),
     Figure("exchange-udp", "UDP exchange / bare round trip", "<= 2x", "x",
            exchange_vs_bare("udp")),
-    Figure("emulator-cycle", "emulator cycle processing", "<= 100 us", "us",
-           _timed_figure(100.0, _emulator_cycle, 5_000, 500)),
+    Figure("emulator-cycle", "emulator cycle processing", "<= 5.9 cal", "cal",
+           _timed_figure(5.9, _emulator_cycle, 5_000, 500)),
     Figure("emulator-realtime", "emulator servo 2.2586 kHz under 1000 UDP exchanges/s",
            "keeps up (>= 99 % of ticks, <= 0.1 % skipped)", "% of ticks", _emulator_realtime),
-    Figure("log-handoff", "log hand-off (commit)", "<= 10 us", "us", _log_handoff()),
-    Figure("replay", "replay speed", ">= 50x real time", "x", _replay),
+    Figure("log-handoff", "log hand-off (commit)", "<= 0.59 cal", "cal", _log_handoff(0.59)),
+    Figure("replay", "replay speed (reference-machine speed)", ">= 50x real time", "x",
+           _replay),
     Figure("log-missed", "missed cycles added by logging, 1 kHz UDP dry-run",
            "<= 0.1 points (no added misses)", "points", _logging_cost),
     Figure("loop-udp", "loop at 1 kHz over UDP: p99 lateness", "<= 200 us, missed <= 0.5 %",
@@ -515,15 +611,16 @@ FIGURES: tuple[Figure, ...] = (
 NAMES = tuple(f.name for f in FIGURES)
 
 
-def measure(figure: Figure, quick: bool) -> Result:
-    """Run one figure; a missing prerequisite or a failure of the measurement itself becomes
-    an n/a row naming the reason, so one broken part never hides the other figures."""
+def measure(figure: Figure, quick: bool, cal: Calibration | None = None) -> Result:
+    """Run one figure (calibrated now unless ``cal`` is given); a missing prerequisite or a
+    failure of the measurement itself becomes an n/a row naming the reason, so one broken part
+    never hides the other figures. ``Interrupted`` passes through."""
     def row(value, passed, detail):
         return Result(figure.name, figure.title, figure.target, value, figure.unit, passed,
                       detail)
 
     try:
-        m = figure.run(quick)
+        m = figure.run(quick, cal if cal is not None else calibrate(quick))
     except Unavailable as exc:
         return row(None, None, str(exc))
     except ImportError as exc:
@@ -552,8 +649,9 @@ def machine() -> dict[str, str]:
     }
 
 
-def table(results: list[Result], host: dict[str, str]) -> str:
-    """The Markdown table and the machine line."""
+def table(results: list[Result], host: dict[str, str],
+          calibrations: list[Calibration]) -> str:
+    """The Markdown table, the calibration line and the machine line."""
     header = ("figure", "target", "measured", "result")
     rows = [(r.title, r.target, r.measured(), r.verdict()) for r in results]
     widths = [max(len(x) for x in col) for col in zip(header, *rows, strict=True)]
@@ -564,8 +662,24 @@ def table(results: list[Result], host: dict[str, str]) -> str:
     out = [line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
     out += [line(r) for r in rows]
     out.append("")
+    out.append(calibration_line(calibrations))
     out.append("machine: " + ", ".join(f"{k} {v}" for k, v in host.items()))
     return "\n".join(out)
+
+
+def calibration_line(calibrations: list[Calibration]) -> str:
+    """One line: the calibration's range over the run and what it means."""
+    if not calibrations:
+        return "calibration: none measured"
+    py = sorted(c.python_us for c in calibrations)
+    rtt = sorted(c.rtt_us for c in calibrations)
+
+    def span(xs: list[float]) -> str:
+        return f"{xs[0]:.1f}" if xs[0] == xs[-1] else f"{xs[0]:.1f}-{xs[-1]:.1f}"
+
+    return (f"calibration: 1 cal = {span(py)} us (python workload; reference machine "
+            f"{REFERENCE_CAL_US:g} us, so this one is {py[0] / REFERENCE_CAL_US:.2f}-"
+            f"{py[-1] / REFERENCE_CAL_US:.2f}x slower), bare UDP round trip {span(rtt)} us")
 
 
 def select_figures(only: list[str] | None) -> list[Figure]:
@@ -590,20 +704,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print one JSON object {machine, figures} instead of the table")
 
 
+class _StopOnSignal:
+    """While entered, SIGINT and SIGTERM raise ``Interrupted`` in the main thread, so a figure
+    in progress ends at once (its ``finally`` blocks stop any emulator it started)."""
+
+    def __enter__(self) -> _StopOnSignal:
+        def handler(signum: int, _frame: object) -> None:
+            raise Interrupted(signal.Signals(signum).name)
+
+        self._previous = {sig: signal.signal(sig, handler)
+                          for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Measure, print, and return 0 if every measured figure met its target, else 1."""
+    """Measure, print, and return 0 if every measured figure met its target, else 1 (also
+    when a signal stopped the bench: what was measured is printed)."""
     figures = select_figures(args.only)
     host = machine()
-    results = []
-    for figure in figures:
-        if not args.json:
-            print(f"measuring {figure.name} …", file=sys.stderr, flush=True)
-        results.append(measure(figure, args.quick))
+    results: list[Result] = []
+    calibrations: list[Calibration] = []
+    interrupted = None
+    with _StopOnSignal():
+        try:
+            for figure in figures:
+                if not args.json:
+                    print(f"measuring {figure.name} …", file=sys.stderr, flush=True)
+                calibrations.append(calibrate(args.quick))
+                results.append(measure(figure, args.quick, calibrations[-1]))
+        except Interrupted as exc:
+            interrupted = exc.signame
     if args.json:
         print(json.dumps({"machine": host, "quick": args.quick,
+                          "calibration": [asdict(c) for c in calibrations],
+                          "reference_cal_us": REFERENCE_CAL_US, "interrupted": interrupted,
                           "figures": [asdict(r) for r in results]}))
     else:
-        print(table(results, host))
+        print(table(results, host, calibrations))
+    if interrupted:
+        print(f"umac-ctrl bench: stopped by {interrupted} after {len(results)} of "
+              f"{len(figures)} figures", file=sys.stderr)
+        return 1
     return 1 if any(r.passed is False for r in results) else 0
 
 

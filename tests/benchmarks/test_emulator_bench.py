@@ -35,7 +35,7 @@ def cfg():
     return load_config(default_config_path())
 
 
-def test_cycle_exchange_processing(benchmark, cfg):
+def test_cycle_exchange_processing(benchmark, cfg, cal):
     emu = Emulator(cfg.machine, cfg.plant, realtime=False)
     packets = [request(k) for k in range(1000)]
     it = iter(range(10**9))
@@ -45,7 +45,8 @@ def test_cycle_exchange_processing(benchmark, cfg):
 
     reply = benchmark(one)
     assert reply.count(b"\r") == 13 and reply.endswith(b"\x06")
-    assert benchmark.stats.stats.median < 100e-6
+    # bench's target: 100 us on the reference machine
+    assert benchmark.stats.stats.median * 1e6 / cal.python_us <= 5.9
 
 
 def test_servo_tick(benchmark, cfg):

@@ -17,7 +17,7 @@ from umac_ctrl.pmac.codec import ReplyAssembler
 pytestmark = pytest.mark.benchmark
 
 
-def test_cycle_encode_decode(benchmark):
+def test_cycle_encode_decode(benchmark, cal):
     xch = CycleExchange(MOTORS, 1000, 1001)
     asm = ReplyAssembler()
     pct = np.array([12.5, -3.25, 0.0, 99.9, -100.0, 1e-3])
@@ -31,8 +31,8 @@ def test_cycle_encode_decode(benchmark):
     reading = benchmark(cycle)
     assert reading.echo == CYCLE_HEARTBEAT
     median = benchmark.stats.stats.median * 1e6
-    print(f"\ncycle encode+decode median {median:.1f} us")
-    assert median <= 20.0
+    print(f"\ncycle encode+decode median {median:.1f} us = {median / cal.python_us:.2f} cal")
+    assert median / cal.python_us <= 1.2  # bench's target: 20 us on the reference machine
 
 
 @pytest.mark.parametrize("kind", ["tcp", "udp"])
