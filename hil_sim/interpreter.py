@@ -28,6 +28,7 @@ from hil_sim.plc import (
 )
 from hil_sim.servo import close_loop, kill
 from hil_sim.state import (
+    MAX_MOTORS,
     N_CS,
     N_MOTORS,
     N_PLC,
@@ -36,8 +37,10 @@ from hil_sim.state import (
     Buffer,
     BufferKind,
     MDef,
+    Motor,
     MotorMode,
 )
+from hil_sim.turbo_factory import format_ivar
 
 if TYPE_CHECKING:
     from hil_sim.emulator import Core
@@ -162,8 +165,8 @@ class Interpreter:
         buf.lines.append(norm)
 
     def _open(self, port: Port, sc: Scanner, out: list[str]) -> None:
-        kind, n = self._buffer_ref(sc)
-        table = self.state.progs if kind is BufferKind.PROG else self.state.plcs
+        kind, n = self._buffer_ref(port, sc)
+        table = self.state.buffers(kind)
         if kind is BufferKind.PROG and any(
             cs.running and cs.program == n for cs in self.state.cs.values()
         ):
@@ -188,7 +191,12 @@ class Interpreter:
         finally:
             self.core.sync_plcs()
 
-    def _buffer_ref(self, sc: Scanner) -> tuple[BufferKind, int]:
+    def _buffer_ref(self, port: Port, sc: Scanner) -> tuple[BufferKind, int]:
+        # FORWARD/INVERSE: the kinematic buffers of the addressed coordinate system (&n).
+        kinematic = sc.accept("FORWARD", "FWD", "INVERSE", "INV")
+        if kinematic:
+            kind = BufferKind.FORWARD if kinematic[0] == "F" else BufferKind.INVERSE
+            return kind, port.cs
         if sc.accept("PLCC"):
             raise CommandError(3)  # compiled PLCs are not emulated
         if sc.accept("PLC"):
@@ -214,7 +222,7 @@ class Interpreter:
         if c == "#":
             sc.i += 1
             n = sc.need_int()
-            if not 1 <= n <= N_MOTORS:
+            if not 1 <= n <= MAX_MOTORS:
                 raise CommandError(3)
             port.motor = n
             if sc.accept("->"):
@@ -273,13 +281,23 @@ class Interpreter:
                 self.set_var(port, letter, n, value)
             return
         for n in range(first, last + 1):
-            out.append(format_value(self.get_var(port, letter, n)))
+            out.append(self.var_text(port, letter, n))
 
     def _value(self, sc: Scanner, port: Port) -> float:
         e = parse_expr(sc)
         if e.const is not None:
             return e.const
         return self.core.evaluate(e.src, port.cs)
+
+    def var_text(self, port: Port, letter: str, n: int) -> str:
+        """A variable's value as the controller prints it: address-type I-variables in ``$``
+        hex (hil_sim.turbo_factory), everything else as hil_sim.framing.format_value."""
+        value = self.get_var(port, letter, n)
+        if letter == "I":
+            text = format_ivar(n, value)
+            if text is not None:
+                return text
+        return format_value(value)
 
     def get_var(self, port: Port, letter: str, n: int) -> float:
         st = self.state
@@ -349,8 +367,8 @@ class Interpreter:
             cs.axes.pop(motor, None)
 
     # ------------------------------------------------------------------ checks
-    def _motor(self, port: Port):
-        return self.state.motors[port.motor]
+    def _motor(self, port: Port) -> Motor:
+        return self.state.motor(port.motor)
 
     def _not_running(self, port: Port) -> None:
         cs = self.state.motor_cs(port.motor)
@@ -399,12 +417,27 @@ def _cmd_clear(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None
 
 
 def _cmd_list(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
-    kind, n = it._buffer_ref(sc)
-    table = it.state.progs if kind is BufferKind.PROG else it.state.plcs
-    buf = table.get(n)
+    """``LIST {buffer}`` prints the stored lines; ``LIST {buffer},start[,length]`` prints the
+    lines from word offset ``start`` (``length`` words) as ``offset:text``, the form backup
+    tools read in pieces (hil_sim.state.line_words counts the words)."""
+    kind, n = it._buffer_ref(port, sc)
+    start = length = None
+    if sc.accept(","):
+        start = sc.need_int()
+        if sc.accept(","):
+            length = sc.need_int()
+    # Backup tools probe every buffer number and read a buffer in pieces until the controller
+    # refuses: dls-pmacanalyse ends a listing at any ERR reply. The codes are the emulator's
+    # choice **[unconfirmed]**: ERR015 for a buffer never opened (what umac_ctrl's service
+    # checks for; that tool's check for a missing motion program looks for ERR003 instead),
+    # ERR003 for a start past the end.
+    buf = it.state.buffers(kind).get(n)
     if buf is None:
         raise CommandError(15)
-    out.extend(buf.lines)
+    lines = buf.lines if start is None else buf.listing(start, length)
+    if lines is None:
+        raise CommandError(3)
+    out.extend(lines)
 
 
 def _cmd_enable(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:

@@ -9,11 +9,16 @@ address        register                                     units
 D:$000088      commanded position (M161)                    1/(Ixx08·32) count
 D:$00008B      actual position (M162)                       1/(Ixx08·32) count
 X:$00009D      actual velocity (M166, 24-bit signed)        1/(Ixx09·32) count/cycle
-X:$0000B9      DAC output in bits 8..23 (M168, 16-bit S)    16-bit DAC units
+X:$0000BF      filter output in bits 8..23 (M168, 16-bit S) 16-bit DAC units
 D:$0000D3      following error (emulator choice)            1/(Ixx08·32) count
 X:$0000B0      motor status word 1 (M130–M139 bits)         —
 Y:$0000C0      motor status word 2 (M140–M145 bits)         —
 =============  ===========================================  =========================
+
+Mxx68 is the Turbo Software Reference's suggested "filter output (16-bit DAC bits)",
+X:$0000BF,8,16,S for motor 1 (docs/emulator-factory-state.md names the sources); $0000B9 is
+Mxx75, the actual quadrature current, which the emulator does not model. Motors 9–32 have no
+servo: their registers read zero (hil_sim.state.ControllerState.motor).
 
 Coordinate system n's first status word is X:$002040+$100·(n−1) (bit 0: a program runs,
 bit 3: feed hold — the emulator's choice of bits), the first word of ``&n??``.
@@ -29,8 +34,8 @@ from __future__ import annotations
 
 from hil_sim.dpram import Dpram
 from hil_sim.state import (
+    MAX_MOTORS,
     N_CS,
-    N_MOTORS,
     N_PLC,
     ST1_ACTIVATED,
     ST1_AMP_ENABLED,
@@ -52,7 +57,7 @@ REG_CMD_POS = 0x08
 REG_ACT_POS = 0x0B
 REG_ACT_VEL = 0x1D
 REG_STATUS1 = 0x30
-REG_DAC = 0x39
+REG_DAC = 0x3F
 REG_STATUS2 = 0x40
 REG_FOLLOW_ERR = 0x53
 CS_STATUS_BASE = 0x002040
@@ -67,7 +72,10 @@ _DWORD = (1 << 48) - 1
 
 
 def status_words(state: ControllerState, m: Motor) -> tuple[int, int]:
-    """The two 24-bit status words of motor ``m`` (bits in hil_sim.state)."""
+    """The two 24-bit status words of motor ``m`` (bits in hil_sim.state); all zero for the
+    unservoed motors 9–32, whose status the controller never updates."""
+    if m.n not in state.motors:
+        return 0, 0
     w1 = 0
     if state.ivar(100 * m.n) != 0:
         w1 |= ST1_ACTIVATED
@@ -111,9 +119,9 @@ def register(state: ControllerState, space: str, address: int) -> int | None:
     if space == "X" and r == 0 and 0 <= k < N_CS:
         return cs_status_word(state, k + 1)
     n, reg = divmod(address, MOTOR_BLOCK)
-    if not 1 <= n <= N_MOTORS:
+    if not 1 <= n <= MAX_MOTORS:
         return None
-    m = state.motors[n]
+    m = state.motor(n)
     pos_scale = state.ivar(100 * n + 8) * 32.0
     if reg in (REG_CMD_POS, REG_ACT_POS, REG_FOLLOW_ERR):
         value = {REG_CMD_POS: m.cmd_pos, REG_ACT_POS: m.actual, REG_FOLLOW_ERR: m.following_error}[

@@ -1,9 +1,14 @@
 """Controller state of the emulated Turbo PMAC: variables, motors, coordinate systems, buffers.
 
 Nothing here runs: the interpreter changes this state, the servo and program runners
-advance it. Defaults are the Turbo PMAC power-on values of the Software Reference where they
-matter to a host (I3=1, I5=1, I6=1, I64=0, Ixx08=96, Ixx69=20480, …); the motors wired to
-the plant carry a saved set-up (gains, jog speed) as a commissioned UMAC would.
+advance it. The factory I-variables are a real Turbo PMAC2's (hil_sim.turbo_factory) with the
+emulator's own hardware in place of that controller's (``emulator_factory``,
+docs/emulator-factory-state.md); the motors wired to the plant carry a saved set-up (gains,
+jog speed) on top, as a commissioned UMAC would (hil_sim.servo.commissioned_ivars).
+
+A Turbo PMAC addresses 32 motors and 16 coordinate systems. The emulator servos motors 1–8
+(``ControllerState.motors``); motors 9–32 have no servo, so they stay out of the servo tick and
+answer as the idle, unconfigured motors they are (zero position, velocity and status).
 """
 
 from __future__ import annotations
@@ -13,10 +18,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hil_sim.framing import format_value
+from hil_sim.turbo_factory import TURBO_FACTORY_IVARS
 from umac_ctrl.pmac.wire import I10_NUMERATOR
 
-N_MOTORS = 8
-N_CS = 8
+N_MOTORS = 8  # motors the emulator servos (1..8)
+MAX_MOTORS = 32  # motors a Turbo PMAC addresses
+N_CS = 16
 N_P = 8192
 N_I = 8192
 N_Q = 8192
@@ -108,16 +115,40 @@ class CoordSystem:
 class BufferKind(enum.Enum):
     PROG = "PROG"
     PLC = "PLC"
+    FORWARD = "FORWARD"  # a coordinate system's forward-kinematic buffer (n = the C.S.)
+    INVERSE = "INVERSE"  # … and its inverse-kinematic buffer; stored and listed, never run
+
+
+def line_words(line: str) -> int:
+    """Words a stored line takes in its buffer, for ``LIST …,start,length`` offsets.
+
+    A real PMAC counts the words of the compiled line; the emulator stores text, so it counts
+    one word per four characters (at least one) — the emulator's choice **[unconfirmed]**.
+    Hosts use the offsets only to resume a listing where the last one stopped.
+    """
+    return 1 + len(line) // 4
 
 
 @dataclass
 class Buffer:
-    """A program or PLC buffer as stored lines (normalised text) plus its compiled form."""
+    """A program, PLC or kinematic buffer as stored lines (normalised text) plus compiled form."""
 
     kind: BufferKind
     n: int
     lines: list[str] = field(default_factory=list)
     compiled: Any = None  # hil_sim.plc.Program after a CLOSE that compiled
+
+    def listing(self, start: int, length: int | None) -> list[str] | None:
+        """``offset:text`` for the lines that overlap words [start, start + length); None when
+        ``start`` lies past the last line (the controller refuses that listing)."""
+        out: list[str] = []
+        offset = 0
+        for line in self.lines:
+            words = line_words(line)
+            if offset + words > start and (length is None or offset < start + length):
+                out.append(f"{offset}:{line}")
+            offset += words
+        return out if start < offset else None
 
 
 @dataclass(frozen=True)
@@ -142,45 +173,45 @@ def servo_i10(servo_hz: float) -> int:
     return round(I10_NUMERATOR / (servo_hz / 1000.0))
 
 
-def default_ivars(servo_hz: float) -> dict[int, float]:
-    """Power-on I-variables that differ from zero (Turbo PMAC Software Reference defaults)."""
-    iv: dict[int, float] = {
-        3: 1,  # I/O handshake: <LF>…  — hosts set I3=2
-        4: 1,  # communications integrity mode
-        5: 1,  # foreground PLCs on, background PLCs off — hosts set I5=2 or 3
-        6: 1,  # error reporting <BEL>ERRnnn<CR>
-        8: 2,  # real-time interrupt period (servo cycles - 1)
-        10: servo_i10(servo_hz),
-        52: 7,  # CPU frequency control (80 MHz)
-        54: 12,  # serial baud: 38400
-        62: 0,
-        63: 0,
-        64: 0,  # unsolicited lines without <STX>
+SERVO_IC_BASE = 0x078200  # the UMAC's first axis card (Servo IC 2); the second at +$100
+SERVO_IC_STRIDE = 0x100
+SERVO_CHANNEL_STRIDE = 8  # four channels per Servo IC, 8 registers apart
+
+
+def emulator_factory(servo_hz: float) -> dict[int, float]:
+    """Where the emulator's factory state differs from the Turbo listing, and why.
+
+    docs/emulator-factory-state.md lists the same, and tests/emulator/test_factory_state.py
+    holds the emulator to it.
+    """
+    diff: dict[int, float] = {
+        3: 1,  # the listing was read after its tool set I3=2; power-on handshake <LF>…<LF>
+        10: servo_i10(servo_hz),  # the emulator's own servo clock
+        20: 0,  # no MACRO IC: the UMAC's axes are on local Servo ICs (the listing: $78400)
+        4902: 0,  # … so no MACRO IC is reported present
+        4903: 0,
     }
     for m in range(1, N_MOTORS + 1):
+        ic, channel = divmod(m - 1, 4)
+        reg = SERVO_IC_BASE + ic * SERVO_IC_STRIDE + channel * SERVO_CHANNEL_STRIDE
         base = 100 * m
-        iv.update({
-            base + 0: 1,  # activated
-            base + 8: 96,  # position scale factor
-            base + 9: 96,  # velocity scale factor
-            base + 11: 32000,  # fatal following error limit, 1/16 count
-            base + 12: 16000,  # warning following error limit, 1/16 count
-            base + 16: 32,  # max program velocity, counts/ms
-            base + 17: 0.015625,  # max program acceleration, counts/ms²
-            base + 19: 0.015625,  # max jog acceleration, counts/ms²
-            base + 21: 50,  # jog/home S-curve time, ms
-            base + 22: 32,  # jog speed, counts/ms
-            base + 30: 2000,  # Kp
-            base + 31: 1280,  # Kd
-            base + 32: 1280,  # Kvff
-            base + 33: 0,  # Ki
-            base + 34: 1,  # integration mode
-            base + 35: 0,  # Kaff
-            base + 69: 20480,  # output limit, 16-bit DAC units
+        diff.update({
+            base + 0: 1,  # all eight motors activated (the listing activates motor 1 only)
+            base + 2: reg + 2,  # DAC output register (the listing: a MACRO node)
+            base + 24: 1,  # PMAC2-style flags in a Servo IC, not a MACRO node ($40001)
+            base + 25: reg,  # flag register
+            base + 83: reg + 1,  # phase position register
         })
     for s in range(1, N_CS + 1):
-        base = 5000 + 100 * s
-        iv.update({base + 87: 0, base + 88: 50, base + 89: 1000, base + 90: 1000})
+        # Countdown timers, running in the listing; they start at zero at power-on.
+        diff.update({5000 + 100 * s + 11: 0, 5000 + 100 * s + 12: 0})
+    return diff
+
+
+def default_ivars(servo_hz: float) -> dict[int, float]:
+    """The factory I-variables of the emulated controller (``$$$***`` restores these)."""
+    iv = dict(TURBO_FACTORY_IVARS)
+    iv.update(emulator_factory(servo_hz))
     return iv
 
 
@@ -198,8 +229,11 @@ class ControllerState:
     progs: dict[int, Buffer] = field(default_factory=dict)
     plcs: dict[int, Buffer] = field(default_factory=dict)
     plc_enabled: set[int] = field(default_factory=set)
+    forward: dict[int, Buffer] = field(default_factory=dict)
+    inverse: dict[int, Buffer] = field(default_factory=dict)
     open_buffer: Buffer | None = None
     ticks: int = 0
+    _tables: dict[BufferKind, dict[int, Buffer]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.ivars:
@@ -208,9 +242,25 @@ class ControllerState:
             self.motors = {n: Motor(n) for n in range(1, N_MOTORS + 1)}
         if not self.cs:
             self.cs = {n: CoordSystem(n) for n in range(1, N_CS + 1)}
+        self._tables = {
+            BufferKind.PROG: self.progs, BufferKind.PLC: self.plcs,
+            BufferKind.FORWARD: self.forward, BufferKind.INVERSE: self.inverse,
+        }  # fmt: skip
 
     def ivar(self, n: int) -> float:
         return self.ivars.get(n, 0.0)
+
+    def motor(self, n: int) -> Motor:
+        """Motor ``n`` (1..32): a servoed one, or a fresh idle one for motors 9–32.
+
+        Commands to an unconfigured motor act on that throwaway copy, so they change nothing.
+        """
+        m = self.motors.get(n)
+        return m if m is not None else Motor(n)
+
+    def buffers(self, kind: BufferKind) -> dict[int, Buffer]:
+        """The buffer table of ``kind`` (kinematic buffers are keyed by coordinate system)."""
+        return self._tables[kind]
 
     def motor_cs(self, motor: int) -> CoordSystem | None:
         """The coordinate system motor ``motor`` is assigned to, if any."""

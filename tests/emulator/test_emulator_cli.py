@@ -8,32 +8,10 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import pytest
 from emu_bytes import address, ends_reply, getresponse, recv_until
-
-
-def start(tmp_path, *args: str) -> tuple[subprocess.Popen, dict]:
-    ready = tmp_path / "ready.json"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "umac_ctrl.cli", "emulator", "--ready-file", str(ready), *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    deadline = time.monotonic() + 30
-    while not ready.exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            _out, err = proc.communicate()
-            pytest.fail(f"emulator did not become ready: {err.decode()}")
-        time.sleep(0.05)
-    return proc, json.loads(ready.read_text())
-
-
-def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM) -> tuple[int, bytes]:
-    proc.send_signal(sig)
-    _out, err = proc.communicate(timeout=30)
-    return proc.returncode, err
+from emu_process import start, stop
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

@@ -28,7 +28,10 @@ def ok(*lines: str) -> bytes:
         (["P1=5"], "P2=(P1+1)/4P2", ok("1.5")),
         ([], "P1=$10 P1", ok("16")),
         ([], "I730..735", ok("2000", "1280", "1280", "0", "1", "0")),  # factory gains, unwired
-        ([], "I5", ok("1")),
+        ([], "I5", ok("0")),  # the Turbo listing's factory I5: no PLCs run until a host says
+        ([], "I124 I102 I20", ok("$1", "$78202", "$0")),  # address-type: $ hex
+        (["I124=$20001"], "I124", ok("$20001")),
+        (["I124=131073"], "I124", ok("$20001")),  # a decimal write of the same value
         ([], "I10", ok("3714074")),  # 8388608 / 2.2586 kHz (plant.servo_hz)
         ([], "I708 I769", ok("96", "20480")),
         ([], "Q1=3 Q1", ok("3")),
@@ -52,8 +55,11 @@ def ok(*lines: str) -> bytes:
         ([], "LINEAR", err(5)),
         ([], "CLEAR", err(5)),
         ([], "DWELL100", err(5)),
-        ([], "#9P", err(3)),
-        ([], "&9", err(3)),
+        ([], "#9P#9V#9F#9?", ok("0", "0", "0", "000000000000")),  # unconfigured: zeros
+        ([], "#32P &16%", ok("0", "100")),
+        ([], "&16#32->", ok("0")),
+        ([], "#33P", err(3)),
+        ([], "&17", err(3)),
         ([], "P8192", err(3)),
         ([], "#1O", err(3)),
         ([], "&1B1R", err(15)),
@@ -155,7 +161,7 @@ def test_factory_reset_restores_turbo_defaults(emu):
     emu.command("LINEAR")
     emu.command("CLOSE")
     emu.command("$$$***")
-    assert emu.command("I3 I5 I130") == b"\n1\r\n1\r\n2000\r\n"  # I3=1: <LF>DATA<CR>…<LF>
+    assert emu.command("I3 I5 I130") == b"\n1\r\n0\r\n2000\r\n"  # I3=1: <LF>DATA<CR>…<LF>
     emu.command("I3=2")
     assert emu.command("LIST PROG 1") == err(15)
 
