@@ -18,6 +18,7 @@ from hil_sim.dpram import Dpram
 from hil_sim.interpreter import HOST_DATA_ERRORS, CommandError, Interpreter, Port
 from hil_sim.memory import cs_status_word, read_m, write_m
 from hil_sim.motion import ProgramRunner
+from hil_sim.plans import PlanCache
 from hil_sim.plc import (
     PlcRunner,
     PmacSyntaxError,
@@ -107,6 +108,7 @@ class Core:
         self.state.ivars.update(SAVED_COMMS)
         self.dpram = Dpram()
         self.interpreter = Interpreter(self)
+        self.plans = PlanCache(self.interpreter)
         self.unsolicited: deque[str] = deque(maxlen=MAX_UNSOLICITED)
         self.events: deque[str] = deque(maxlen=MAX_EVENTS)
         self.plc_runners: dict[int, tuple[Program, PlcRunner]] = {}
@@ -114,7 +116,7 @@ class Core:
         self._saved = self._snapshot()
         self._factory = {
             "ivars": default_ivars(self.servo_hz), "p": [0.0] * N_P, "mdefs": {},
-            "axes": {n: {} for n in self.state.cs}, "progs": {}, "plcs": {},
+            "axes": {n: {} for n in self.state.cs}, "buffers": {k: {} for k in BufferKind},
         }  # fmt: skip
         self._expr_cache: dict[str, Any] = {}
 
@@ -146,6 +148,11 @@ class Core:
                     self.enable_plcs([n], False)
 
     # ------------------------------------------------------------------ host commands
+    def run_line(self, port: Port, line: str) -> tuple[list[str], int | None]:
+        """One host command line: (data lines, ERR code or None); a repeated shape (the cycle
+        line) runs its cached plan (hil_sim.plans), anything else the interpreter."""
+        return self.plans.run_line(port, line)
+
     def command(self, port: Port, text: str) -> None:
         """A CMD"…" line from a program: executed at once, replies discarded."""
         try:
@@ -217,9 +224,9 @@ class Core:
         if not cs.axes:
             raise CommandError(14)
         for n in cs.axes:
-            m = st.motors[n]
-            if st.ivar(100 * n) == 0:
-                raise CommandError(13)
+            m = st.motors.get(n)
+            if m is None or st.ivar(100 * n) == 0:
+                raise CommandError(13)  # not activated, or one of motors 9–32 (no servo)
             if m.mode is not MotorMode.CLOSED_LOOP:
                 raise CommandError(12)
             if m.jogging:
@@ -275,8 +282,7 @@ class Core:
         return copy.deepcopy({
             "ivars": st.ivars, "p": st.p, "mdefs": st.mdefs,
             "axes": {n: cs.axes for n, cs in st.cs.items()},
-            "progs": {n: b.lines for n, b in st.progs.items()},
-            "plcs": {n: b.lines for n, b in st.plcs.items()},
+            "buffers": {k: {n: b.lines for n, b in st.buffers(k).items()} for k in BufferKind},
         })  # fmt: skip
 
     def save(self) -> None:
@@ -297,10 +303,10 @@ class Core:
         for n, cs in st.cs.items():
             cs.axes = snap["axes"][n]
             cs.program, cs.feed_pct, cs.q = None, 100.0, {}
-        st.progs.clear()
-        st.plcs.clear()
-        for kind, table in ((BufferKind.PROG, st.progs), (BufferKind.PLC, st.plcs)):
-            for n, lines in snap[kind.name.lower() + "s"].items():
+        for kind in BufferKind:
+            table = st.buffers(kind)
+            table.clear()
+            for n, lines in snap["buffers"][kind].items():
                 buf = table[n] = Buffer(kind, n, lines)
                 try:
                     buf.compiled = compile_buffer(lines, motion=kind is BufferKind.PROG)

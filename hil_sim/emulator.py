@@ -7,26 +7,43 @@ clock, the network servers and in-process callers may share it. Two clocks:
   ``advance_ticks(n)`` runs servo ticks back to back — deterministic for a given seed.
   ``advance`` carries the fraction of a tick it could not run to the next call, so the
   ticks follow the total time advanced (1000 steps of 1 ms run one second's ticks).
-- real time (``start()``/``stop()``): a servo thread follows the wall clock with absolute
-  deadlines. When it is late it runs up to ``MAX_CATCHUP`` ticks at once; ticks beyond that
-  are skipped and counted in ``missed_ticks``. A tick that raises is counted in
-  ``servo_errors`` (and logged in the snapshot's events) and the clock keeps running.
+- real time (``start()``/``stop()``): servo ticks follow the wall clock with absolute
+  deadlines. ``sync()`` runs the ticks due by now and says when the next one is due; either
+  the emulator's own servo thread calls it (``start()``), or the thread that serves the host
+  links does (``start(thread=False)``, hil_sim.servers), between requests, so that a request
+  never waits for another thread. Every access runs the ticks due first, so a reply reflects
+  the servo state at the request's arrival, as on a PMAC. A sync that finds more than
+  ``MAX_CATCHUP`` ticks overdue (beyond those it deferred) skips them and counts them in
+  ``missed_ticks``. A tick that raises is counted in ``servo_errors`` (and logged in the
+  snapshot's events) and the clock keeps running. Quiescent ticks (below) are cheap and
+  change nothing to see, so they are caught up for ``IDLE_CATCHUP_S``.
+
+While the controller is quiescent (every motor killed, no PLC or motion program running) a tick
+changes nothing a host can see but the time, which every access catches up on; ``sync(defer=
+True)`` then lets ticks wait up to ``IDLE_BATCH_S`` and runs them in one batch, in emulator
+time exactly as one by one.
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from hil_sim.controller import Core
 from hil_sim.ethernet import EthernetSession
 from hil_sim.framing import frame_reply, frame_unsolicited
 from hil_sim.interpreter import Port
+from hil_sim.state import MotorMode
 from umac_ctrl.pmac.wire import CR, LF, Ctrl
 
 MAX_CATCHUP = 8
+IDLE_BATCH_S = 0.01  # how long quiescent ticks may wait to run in one batch
+IDLE_CATCHUP_S = 0.1  # how far late quiescent ticks (cheap, nothing to see) are still run
 MAX_SERIAL_LINE = 1024
 _IMMEDIATE = frozenset(int(c) for c in Ctrl)
 
@@ -47,7 +64,7 @@ class SerialSession:
             if b == CR:
                 text = self.line.decode("latin-1")
                 self.line.clear()
-                lines, error = self.core.interpreter.run_line(self.port, text)
+                lines, error = self.core.run_line(self.port, text)
                 out += frame_reply(lines, error, int(iv.get(3, 1)), int(iv.get(6, 1)))
             elif b in _IMMEDIATE:
                 if b == Ctrl.CANCEL:
@@ -68,6 +85,28 @@ class SerialSession:
         while self.core.unsolicited:
             out += frame_unsolicited(self.core.unsolicited.popleft(), i64)
         return bytes(out)
+
+
+@dataclass
+class _Clock:
+    """The real-time servo clock: tick k (from 1) is due at ``t0 + k · period``."""
+
+    t0: float
+    period: float
+    done: int = 0  # ticks accounted for (run or skipped)
+    deferred: int = 0  # ticks the last sync let wait (quiescent batch)
+    idle: bool = False  # quiescent at the last sync: its late ticks are cheap to catch up
+
+
+def quiescent(core: Core) -> bool:
+    """Whether a servo tick can change nothing a host sees but the time: every motor killed
+    (brakes on, outputs 0), no PLC and no motion program running."""
+    st = core.state
+    return (
+        not core.plc_runners
+        and all(m.mode is MotorMode.KILLED for m in st.motors.values())
+        and not any(cs.running for cs in st.cs.values())
+    )
 
 
 class Emulator:
@@ -93,6 +132,7 @@ class Emulator:
         self._tick_carry = 0.0
         self._default_session = EthernetSession(self.core)
         self._serial = SerialSession(self.core)
+        self._clock: _Clock | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
@@ -110,13 +150,14 @@ class Emulator:
         return self.handle_on(self._default_session, packet)
 
     def handle_on(self, session: EthernetSession, packet: bytes) -> bytes:
-        with self.lock:
+        with self.lock:  # _now(), written out: this is every cycle's path
+            self._run_due()
             return session.handle(packet)
 
     def serial_feed(self, data: bytes, session: SerialSession | None = None) -> bytes:
         """Serial bytes in, reply bytes out (the built-in serial port unless ``session``)."""
         s = self._serial if session is None else session
-        with self.lock:
+        with self._now():
             return s.feed(data)
 
     def command(self, line: str) -> bytes:
@@ -130,11 +171,11 @@ class Emulator:
         The open buffer is the controller's, not the port's (as on the PMAC): a PLC
         downloaded line by line while a host is talking would take in the host's lines too.
         """
-        with self.lock:
+        with self._now():
             iv = self.core.state.ivars
             replies = []
             for line in lines:
-                out, error = self.core.interpreter.run_line(self._default_session.port, line)
+                out, error = self.core.run_line(self._default_session.port, line)
                 replies.append(frame_reply(out, error, int(iv.get(3, 1)), int(iv.get(6, 1))))
                 if error is not None:
                     break
@@ -179,82 +220,112 @@ class Emulator:
             for _ in range(n):
                 tick()
 
-    def start(self) -> None:
-        """Real-time mode: start the servo thread."""
+    def start(self, *, thread: bool = True) -> None:
+        """Real-time mode: start the servo clock, driven by a servo thread of its own or, with
+        ``thread=False``, by whoever calls ``sync()`` (hil_sim.servers, between requests)."""
         if not self.realtime:
             raise RuntimeError("start() is for real-time mode; use advance() when stepped")
-        if self._thread is not None:
-            return
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._servo_loop, name="pmac-servo", daemon=True)
-        self._thread.start()
+        with self.lock:
+            if self._clock is None:
+                self._clock = _Clock(time.monotonic(), 1.0 / self.core.servo_hz)
+        if thread and self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._servo_loop, name="pmac-servo", daemon=True)
+            self._thread.start()
 
     def stop(self) -> None:
-        """Stop the servo thread (idempotent)."""
-        if self._thread is None:
+        """Stop the servo clock and its thread (idempotent)."""
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            self._thread = None
+        with self.lock:
+            self._clock = None
+
+    def sync(self, *, defer: bool = False) -> float:
+        """Run the servo ticks due by now; returns when (``time.monotonic()``) to call again,
+        inf when the clock is not running. ``defer``: the caller runs every host request
+        through this emulator, so quiescent ticks may wait for a batch (module docstring)."""
+        with self.lock:
+            self._run_due()
+            c = self._clock
+            if c is None:
+                return math.inf
+            c.idle = quiescent(self.core)
+            c.deferred = round(IDLE_BATCH_S / c.period) if defer and c.idle else 0
+            return c.t0 + (c.done + 1 + c.deferred) * c.period
+
+    @contextlib.contextmanager
+    def _now(self) -> Iterator[None]:
+        """The lock, with the servo state brought up to now (a PMAC answers from its present
+        state, whatever thread drives the clock)."""
+        with self.lock:
+            self._run_due()
+            yield
+
+    def _run_due(self) -> None:
+        c = self._clock
+        if c is None:
             return
-        self._stop.set()
-        self._thread.join()
-        self._thread = None
+        due = int((time.monotonic() - c.t0) / c.period) - c.done
+        if due <= 0:
+            return
+        catchup = MAX_CATCHUP + (round(IDLE_CATCHUP_S / c.period) if c.idle else 0)
+        run = min(due, catchup + c.deferred)
+        if due > 1 + c.deferred:
+            self.late_wakeups += 1
+        tick = self.core.tick
+        for _ in range(run):
+            try:
+                tick()
+            except Exception as exc:
+                # A failing tick (a broken plant state) is recorded, not fatal: hosts must
+                # still reach the controller to see it and kill it.
+                self.servo_errors += 1
+                self.core.events.append(f"servo tick failed: {exc!r}")
+        c.done += due  # absolute deadlines: skipped ticks are not made up later
+        self.missed_ticks += due - run
+        c.deferred = max(0, c.deferred - due)
 
     def _servo_loop(self) -> None:
-        period = 1.0 / self.core.servo_hz
-        t0 = time.monotonic()
-        done = 0
-        lock, tick, stop = self.lock, self.core.tick, self._stop
+        stop = self._stop
         while not stop.is_set():
-            due = int((time.monotonic() - t0) / period) - done
-            if due > 0:
-                run = min(due, MAX_CATCHUP)
-                if due > 1:
-                    self.late_wakeups += 1
-                for _ in range(run):
-                    with lock:
-                        try:
-                            tick()
-                        except Exception as exc:
-                            # A failing tick (a broken plant state) is recorded, not fatal:
-                            # hosts must still reach the controller to see it and kill it.
-                            self.servo_errors += 1
-                            self.core.events.append(f"servo tick failed: {exc!r}")
-                done += due  # absolute deadlines: skipped ticks are not made up later
-                self.missed_ticks += due - run
-            delay = t0 + (done + 1) * period - time.monotonic()
+            delay = self.sync() - time.monotonic()
             if delay > 0:
-                time.sleep(delay)
+                stop.wait(delay)
 
     # ------------------------------------------------------------------ inspection
     def motor(self, n: int) -> dict[str, Any]:
         """Motor ``n``'s state: mode, killed, open_loop, output_pct, counts, velocity, …"""
-        with self.lock:
+        with self._now():
             return self.core.describe_motor(n)
 
     def get_var(self, letter: str, n: int) -> float:
         """An I, P or M variable (Q of coordinate system 1)."""
-        with self.lock:
+        with self._now():
             return self.core.interpreter.get_var(Port(), letter.upper(), n)
 
     def set_var(self, letter: str, n: int, value: float) -> None:
-        with self.lock:
+        with self._now():
             self.core.interpreter.set_var(Port(), letter.upper(), n, float(value))
 
     def plc_running(self, n: int) -> bool:
-        with self.lock:
+        with self._now():
             return self.core.plc_running(n)
 
     def push(self, joint: int, force: float) -> None:
         """Apply a constant external force (N or N·m) on joint index ``joint`` (0-based)."""
-        with self.lock:
+        with self._now():
             self.core.wired.external[joint] = float(force)
 
     def offset(self, joint: int, delta: float) -> None:
         """Displace joint index ``joint`` by ``delta`` joint units at once."""
-        with self.lock:
+        with self._now():
             self.core.wired.offset(joint, delta)
 
     def snapshot(self, p_vars: Sequence[int] = ()) -> dict[str, Any]:
         """A JSON-able picture of the controller for tests and the control socket."""
-        with self.lock:
+        with self._now():
             core = self.core
             motors = [core.describe_motor(n) for n in sorted(core.state.motors)]
             return {

@@ -110,7 +110,7 @@ class EthernetSession:
         out = bytearray()
         lines_in = [ln for ln in text.replace("\n", "\r").split("\r") if ln.strip()] or [""]
         for line in lines_in:
-            lines, error = self.core.interpreter.run_line(self.port, line)
+            lines, error = self.core.run_line(self.port, line)
             out += self._framed(lines, error)
             if error is not None:
                 break
@@ -232,7 +232,7 @@ def _writebuffer(s: EthernetSession, rtype: int, value: int, index: int, length:
     # is read as byte 1 = most significant, as the client reads it **[unconfirmed]**.
     lines = [ln for ln in data.decode("latin-1").split("\x00") if ln.strip()]
     for number, line in enumerate(lines, start=1):
-        _out, error = s.core.interpreter.run_line(s.port, line)
+        _out, error = s.core.run_line(s.port, line)
         if error is not None:
             return bytes([number & 0xFF, number >> 8 & 0xFF, error, WRITEBUFFER_ERROR])
     return bytes([0, 0, 0, WRITEBUFFER_OK])

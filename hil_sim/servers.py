@@ -1,5 +1,10 @@
 """Network and serial front ends of the emulator, all served by one I/O thread.
 
+That thread also drives a real-time emulator's servo clock (``Emulator.start(thread=False)``):
+it waits in ``select`` until a request arrives or the next servo tick is due, brings the servo
+up to the present before it reads any request, and runs each tick at its deadline — so no
+request waits for another thread, and no thread waits for the GIL.
+
 - TCP (port 1025 by default): a stream of Ethernet requests; several requests may share a
   read, and one may be split across reads. Each connection is its own session.
 - UDP: one request per datagram, one reply datagram; each peer address is a session.
@@ -88,7 +93,9 @@ class EmulatorServer:
         self.emulator = emulator
         self.faults = faults or FaultConfig()
         self.injector = FaultInjector(self.faults, random.Random(seed))
-        self._sel = selectors.DefaultSelector()
+        # select(2) has a microsecond timeout; epoll and poll round it up to a millisecond,
+        # which would make every wake-up for a 443-µs servo tick a late one.
+        self._sel = selectors.SelectSelector()
         self._wake_r, self._wake_w = socket.socketpair()
         self._sockets: list[socket.socket] = []
         self._tcp_conns: dict[int, _TcpConn] = {}
@@ -98,6 +105,7 @@ class EmulatorServer:
         self._seq = itertools.count()
         self._thread: threading.Thread | None = None
         self._stopping = False
+        self._clocked = False  # this server's thread drives the emulator's servo clock
         self.endpoints: dict[str, str] = {}
         self._pty_master: int | None = None
         self._pty_slave: int | None = None
@@ -149,6 +157,9 @@ class EmulatorServer:
     def start(self) -> dict[str, str]:
         """Start serving; returns the endpoints opened (name → address or device)."""
         if self._thread is None:
+            if self.emulator.realtime:
+                self.emulator.start(thread=False)
+                self._clocked = True
             self._thread = threading.Thread(target=self._loop, name="pmac-io", daemon=True)
             self._thread.start()
         return dict(self.endpoints)
@@ -161,6 +172,9 @@ class EmulatorServer:
                 self._wake_w.send(b"x")
             self._thread.join()
             self._thread = None
+        if self._clocked:
+            self.emulator.stop()  # nobody drives its clock any more
+            self._clocked = False
         self._close_all()
 
     def __enter__(self) -> EmulatorServer:
@@ -191,11 +205,13 @@ class EmulatorServer:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
+        sync = self.emulator.sync
         while not self._stopping:
-            timeout = IDLE_POLL_S
+            wake = min(sync(defer=True), time.monotonic() + IDLE_POLL_S)
             if self._pending:
-                timeout = max(0.0, min(timeout, self._pending[0][0] - time.monotonic()))
-            for key, _mask in self._sel.select(timeout):
+                wake = min(wake, self._pending[0][0])
+            # Every request then runs the ticks due at its arrival first (Emulator._now).
+            for key, _mask in self._sel.select(max(0.0, wake - time.monotonic())):
                 kind, conn = key.data
                 if kind == "wake":
                     return

@@ -23,11 +23,12 @@ from collections.abc import Sequence
 from typing import Any
 
 from hil_sim.drives import Amplifiers, Encoders
-from hil_sim.integrators import PLANT_METHOD
+from hil_sim.integrators import PLANT_METHOD, substeps
 from hil_sim.plant import Plant
 from hil_sim.simulation import PlantSim
 from hil_sim.state import ControllerState, Motor, MotorMode
 
+_KILLED, _OPEN, _CLOSED = MotorMode.KILLED, MotorMode.OPEN_LOOP, MotorMode.CLOSED_LOOP
 _KP_SCALE = 2.0**-19
 _KI_SCALE = 2.0**-23
 
@@ -128,6 +129,9 @@ class WiredPlant:
         self.sim = PlantSim(self.plant, q0, dq0, method=PLANT_METHOD)
         self.amps = Amplifiers(machine, plant_cfg)
         self.encoders = Encoders(machine, plant_cfg)
+        # Amplifiers.tau_from_percent on floats (numpy costs more than the sum on six values).
+        self._codes_per_pct = self.amps.codes / 100.0
+        self._force_per_code = (self.amps.output_scale / self.amps.codes).tolist()
         self.motors = [int(j.motor) for j in machine.joints]
         self.h = 1.0 / float(plant_cfg.servo_hz)
         self.external = [0.0] * len(self.motors)  # pushed joint forces (N, N·m)
@@ -151,13 +155,43 @@ class WiredPlant:
 
     def step(self, outputs_pct: Sequence[float]) -> None:
         """One servo tick with ``outputs_pct`` held, then sample the encoders."""
-        tau = self.amps.tau_from_percent(outputs_pct)
-        self.sim.step(self.h, [t + f for t, f in zip(tau.tolist(), self.external, strict=True)])
+        if None not in self.brake_at:
+            self._hold()
+        else:
+            self._integrate(outputs_pct)
+
+    def forces(self, outputs_pct: Sequence[float]) -> list[float]:
+        """Joint forces for outputs ``pct``, bit for bit ``Amplifiers.tau_from_percent``."""
+        k, copysign = self._codes_per_pct, math.copysign
+        out = []
+        for p, scale in zip(outputs_pct, self._force_per_code, strict=True):
+            if not math.isfinite(p):
+                raise ValueError(f"non-finite amplifier command: {list(outputs_pct)}")
+            v = max(-100.0, min(100.0, p)) * k
+            out.append(copysign(round(v), v) * scale)  # np.rint: half to even, sign kept
+        return out
+
+    def _integrate(self, outputs_pct: Sequence[float]) -> None:
+        tau = self.forces(outputs_pct)
+        self.sim.step(self.h, [t + f for t, f in zip(tau, self.external, strict=True)])
         x, n = self.sim.x, len(self.motors)
         for i, held in enumerate(self.brake_at):
             if held is not None:
                 x[i], x[n + i] = held, 0.0
         self.encoders.sample(x[:n])
+
+    def _hold(self) -> None:
+        """A tick with every brake engaged: the integration's result would be discarded, so
+        only time passes (in the same substeps as PlantSim.step). The one difference: a braked
+        mechanism cannot enter the bath, where the full step might record an entry from the
+        drift it then throws away (tests/emulator/test_servo_tick.py)."""
+        sim = self.sim
+        n = substeps(self.h, sim.max_step)
+        dt = self.h / n
+        for _ in range(n):
+            sim.t += dt
+        sim.x = [*self.brake_at, *([0.0] * len(self.motors))]  # type: ignore[list-item]
+        self.encoders.sample(sim.x[: len(self.motors)])
 
     def offset(self, joint: int, delta: float) -> None:
         """Move joint ``joint`` by ``delta`` joint units at once (a knock on the mechanism)."""
@@ -171,34 +205,35 @@ def servo_tick(state: ControllerState, wired: WiredPlant, dt_ms: float) -> None:
     iv = state.ivars
     motors = state.motors
     wired_set = wired.motors
-    outputs = [0.0] * len(wired_set)
     for m in motors.values():
-        if m.mode is MotorMode.CLOSED_LOOP and m.jogging:
-            b = 100 * m.n
-            jog_step(m, iv.get(b + 22, 32.0), iv.get(b + 19, 0.015625) or 1e-9, dt_ms)
-        if m.mode is MotorMode.KILLED:
-            m.output_pct = 0.0
-        elif m.mode is MotorMode.OPEN_LOOP:
-            m.output_pct = max(-100.0, min(100.0, m.open_loop_pct))
-        else:
+        mode = m.mode
+        if mode is _CLOSED:
+            if m.jog_dir or m.jog_target is not None:  # Motor.jogging, inlined: every tick
+                b = 100 * m.n
+                jog_step(m, iv.get(b + 22, 32.0), iv.get(b + 19, 0.015625) or 1e-9, dt_ms)
             m.output_pct = pid_output(state, m)
             fatal = iv.get(100 * m.n + 11, 0.0)
             if fatal and abs(m.following_error) * 16.0 > fatal:
                 m.fatal_fe = True
                 kill(m)
+        elif mode is _OPEN:
+            m.output_pct = max(-100.0, min(100.0, m.open_loop_pct))
+        else:
+            m.output_pct = 0.0
+    outputs = []
     for k, n in enumerate(wired_set):
         m = motors[n]
-        outputs[k] = m.output_pct
-        wired.set_brake(k, m.mode is MotorMode.KILLED)
+        outputs.append(m.output_pct)
+        wired.set_brake(k, m.mode is _KILLED)
     wired.step(outputs)
-    pos, vel = wired.encoders.position, wired.encoders.velocity
-    for k, n in enumerate(wired_set):
+    enc = wired.encoders
+    for n, p, v in zip(wired_set, enc.position.tolist(), enc.velocity.tolist(), strict=True):
         m = motors[n]
-        m.actual = float(pos[k])
-        m.velocity = float(vel[k])
+        m.actual = float(p)
+        m.velocity = float(v)
     for m in motors.values():
         if m.n not in wired_set:
-            if m.mode is MotorMode.CLOSED_LOOP:
+            if m.mode is _CLOSED:
                 m.actual, m.velocity = m.cmd_pos, m.cmd_vel
             else:
                 m.velocity = 0.0

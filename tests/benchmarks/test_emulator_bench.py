@@ -7,6 +7,7 @@ Run: python -m pytest tests/benchmarks/test_emulator_bench.py -m benchmark --ben
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import struct
@@ -114,3 +115,35 @@ def test_realtime_clock_under_udp_load(cfg, tmp_path):
           f"UDP round trip p50 {rtts[len(rtts) // 2] * 1e6:.0f} us, "
           f"p99 {rtts[int(len(rtts) * 0.99)] * 1e6:.0f} us")
     assert ticks + missed == pytest.approx(expected, rel=0.01)
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()  # utime, stime: fields 14, 15
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_idle_emulator_cpu(cfg, tmp_path):
+    """`umac-ctrl emulator` with no client: motors killed, brakes on, its ticks batched."""
+    ready = tmp_path / "ready.json"
+    proc = subprocess.Popen([sys.executable, "-m", "umac_ctrl.cli", "emulator", "--udp",
+                             "127.0.0.1:0", "--ready-file", str(ready)],
+                            stdout=subprocess.DEVNULL)  # fmt: skip
+    try:
+        while not ready.exists():
+            assert proc.poll() is None
+            time.sleep(0.05)
+        ends = json.loads(ready.read_text())
+        time.sleep(1.0)
+        before = _control(ends["control"], {"cmd": "state"})
+        cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+        time.sleep(5.0)
+        cpu, wall = _cpu_seconds(proc.pid) - cpu0, time.monotonic() - t0
+        after = _control(ends["control"], {"cmd": "state"})
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+    ticks = after["ticks"] - before["ticks"]
+    print(f"\nidle emulator: {100 * cpu / wall:.1f} % of a core, {ticks} ticks in {wall:.2f} s")
+    assert cpu / wall <= 0.15
+    assert ticks == pytest.approx(wall * cfg.plant.servo_hz, rel=0.02)

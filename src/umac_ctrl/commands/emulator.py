@@ -129,8 +129,7 @@ def run(args: argparse.Namespace) -> int:
     # collections (a full one over them took 12 ms, a stall of every reply).
     gc.freeze()
     try:
-        emulator.start()
-        endpoints = server.start()
+        endpoints = server.start()  # its I/O thread drives the servo clock too
         if args.ready_file is not None:
             _write_ready(args.ready_file, endpoints)
         print(json.dumps(endpoints), flush=True)

@@ -1,0 +1,197 @@
+"""Plans (hil_sim.plans) against the interpreter: the same replies and the same state after
+every line, over the interpreter's own cases, hand-picked state changes and random lines."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import test_interpreter
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hil_sim.emulator import Emulator
+from hil_sim.memory import read_m
+from hil_sim.plans import _AMP_BITS
+from hil_sim.state import MotorMode
+
+CYCLE = ("M139M239M339M439M539M639 #1O{0}#2O{1}#3O{2}#4O{3}#5O{4}#6O{5} P1000={6} "
+         "#1P#2P#3P#4P#5P#6P #1V#2V#3V#4V#5V#6V P1001 P1000")  # fmt: skip
+AMP_DEFS = " ".join(f"M{m}39->X:${0x80 * m + 0x30:06X},19,1" for m in range(1, 7))
+
+
+class Pair:
+    """Two identical stepped emulators: ``plan`` runs lines as served, ``ref`` through the
+    interpreter alone."""
+
+    def __init__(self, cfg) -> None:
+        self.plan = Emulator(cfg.machine, cfg.plant, realtime=False, seed=3)
+        self.ref = Emulator(cfg.machine, cfg.plant, realtime=False, seed=3)
+        self.ref.core.run_line = self.ref.core.interpreter.run_line  # the reference path
+        self.run("I3=2 I6=1")
+
+    def run(self, line: str) -> bytes:
+        got, want = self.plan.command(line), self.ref.command(line)
+        assert got == want, line
+        assert state_of(self.plan) == state_of(self.ref), line
+        return got
+
+    def ticks(self, n: int) -> None:
+        self.plan.advance_ticks(n)
+        self.ref.advance_ticks(n)
+
+
+def state_of(emu: Emulator) -> dict:
+    """Everything a line can change, as plain values."""
+    core = emu.core
+    s = core.state
+    port = emu._default_session.port
+    return {
+        "ivars": dict(s.ivars), "p": list(s.p), "mdefs": dict(s.mdefs), "memory": dict(s.memory),
+        "motors": {n: dataclasses.asdict(m) for n, m in s.motors.items()},
+        "cs": {n: (dict(c.axes), c.program, c.feed_pct, c.held, dict(c.q), c.running)
+               for n, c in s.cs.items()},
+        "buffers": {(b.kind, b.n): list(b.lines) for b in (*s.progs.values(), *s.plcs.values())},
+        "open": None if s.open_buffer is None else (s.open_buffer.kind, s.open_buffer.n),
+        "plcs": sorted(s.plc_enabled), "port": (port.motor, port.cs),
+        "events": list(core.events), "dpram": core.dpram.read(0, 64),
+    }  # fmt: skip
+
+
+@pytest.fixture
+def pair(cfg):
+    return Pair(cfg)
+
+
+@pytest.mark.parametrize(("setup", "line", "_reply"),
+                         test_interpreter.test_command_line.pytestmark[0].args[1])
+def test_interpreter_cases_give_the_same_replies_and_state(pair, setup, line, _reply):
+    for text in setup:
+        pair.run(text)
+    pair.run(line)
+    pair.run(line)  # the second time through its plan, when it has one
+
+
+def test_the_cycle_line_is_planned_and_follows_the_motors(pair):
+    pair.run(AMP_DEFS)
+    pair.run("#1J/#2J/#3J/#4J/#5J/#6J/")
+    for k in range(20):
+        pct = [f"{(-1) ** k * 3.5 * (j + 1) / (k + 1):.4f}" for j in range(6)]
+        reply = pair.run(CYCLE.format(*pct, k))
+        assert reply.count(b"\r") == 20 and reply.endswith(f"\r{k}\r\x06".encode())
+        pair.ticks(2)
+    assert [p for p in pair.plan.core.plans._plans.values() if p is not None]
+    pair.run("#1K#2K")  # killed motors read 0 in their Mn39
+    assert pair.run("M139M239M339") == b"0\r0\r1\r\x06"
+
+
+def test_an_open_buffer_takes_a_planned_line_into_the_program(pair):
+    pair.run("P1=1 P2=1")
+    pair.run("P1=2 P2=2")
+    pair.run("OPEN PLC 5 CLEAR")
+    assert pair.run("P1=3 P2=3") == b"\x06"  # stored, not run
+    pair.run("CLOSE")
+    assert pair.plan.get_var("P", 1) == 2.0
+    assert pair.run("LIST PLC 5") == b"P1=3 P2=3\r\x06"
+    assert pair.run("P1=4 P2=4 P1") == b"4\r\x06"
+
+
+def test_redefined_m_variables_and_framing_are_followed(pair):
+    pair.run("M139->X:$0000B0,19,1 #1J/")
+    assert pair.run("M139 P1=5") == b"1\r\x06"
+    pair.run("M139->X:$0000B0,18,1")  # the open-loop bit instead
+    assert pair.run("M139 P1=6") == b"0\r\x06"
+    pair.run("M139->Y:$010010,0,8 M139=7")
+    assert pair.run("M139 P1=7") == b"7\r\x06"
+    pair.run("I3=1")
+    assert pair.run("M139 P1=8") == b"\n7\r\n"
+    pair.run("I3=2 M139->*")
+    assert pair.run("M139 P1=9") == b"0\r\x06"
+
+
+def test_a_refused_output_keeps_the_data_before_it(pair):
+    pair.run("OPEN PROG 1 CLEAR")
+    pair.run("DWELL 10000")
+    pair.run("CLOSE")
+    pair.run("&1#1->1000X #1J/ &1B1R")
+    assert pair.run("#2O1.5 P2=1 P2 #1O2.5 P3=1") == b"1\r\x07ERR001\r"
+    assert pair.run("#2O-1.5 P2=2 P2 #1O-2.5 P3=2") == b"2\r\x07ERR001\r"
+    assert pair.plan.get_var("P", 3) == 0.0
+    pair.run("&1A")
+    assert pair.run("#2O1.5 P2=3 P2 #1O7 P3=1") == b"3\r\x06"
+
+
+@pytest.mark.parametrize("line", [
+    "P1=" + "9" * 400, "#1O-" + "9" * 400, "P1=5+1", "P1=5 *2", "P1=5E3", "#1O5E1",
+    "#1O1.2.3", "P1=.5", "P1=5.", "P1=-0", "#1O-.5", "#1O+5", "P1= 5", "#1 O5", "# 1P",
+    "#1->X", "#1 ->X", "P1..3", "P1 ..3", "M1->D:$10", "#1PV", "#1VER", "#1P#2", "P1=5P1",
+    "p1=5 p1 #1o5 #1p", "#0P", "#9P", "P8191=1 P8191", "P8192=1", "I5=2", "M1=3",
+    "#" + "1" * 5000 + "P", "P1=5;comment", "#1O5\x00P1", "I10 I3", "P1 P2 P3",
+])  # fmt: skip
+def test_edge_lines_twice(pair, line):
+    pair.run(line)
+    pair.run(line.replace("5", "6"))
+    pair.run(line)
+
+
+def test_the_amplifier_bit_read_equals_the_status_word_read(pair):
+    core = pair.plan.core
+    for d, n in _AMP_BITS.items():
+        m = core.state.motors[n]
+        for mode in MotorMode:
+            m.mode = mode
+            want = read_m(core.state, core.dpram, d)
+            core.state.mdefs[1] = d
+            assert pair.plan.command("M1") == f"{want:g}\r\x06".encode()
+            assert pair.plan.command("M1 P0=0") == f"{want:g}\r\x06".encode()  # planned
+
+
+# ---------------------------------------------------------------------- random lines
+_NUM = st.one_of(
+    st.integers(-10**6, 10**6).map(str),
+    st.floats(-200, 200, allow_nan=False).map(lambda x: f"{x:.4f}"),
+    st.sampled_from(["0", "-0", ".5", "5.", "-.25", "1e3", "9" * 320, "1.2.3", "$10", "+3"]),
+)
+_SETUP = ["OPEN PROG 1 CLEAR", "DWELL 50", "CLOSE", "&1#1->1000X", "&1B1R", "&1A", "#1J/",
+          "#2J/", "#3K", AMP_DEFS, "M1->Y:$010010,0,8", "I3=1", "I3=2", "I6=3",
+          "OPEN PLC 3 CLEAR", "P9=P9+1", "CLOSE", "I5=2 ENABLE PLC 3", "$$$"]  # fmt: skip
+
+
+@st.composite
+def _token(draw) -> tuple[str, str]:
+    """(text, number): the number is "" or what a line of the same shape may change."""
+    kind = draw(st.sampled_from("#OPVFpimx= "))
+    if kind == "#":
+        return f"#{draw(st.integers(0, 9))}", ""
+    if kind == "O":
+        return "O", draw(_NUM)
+    if kind in "PVF":
+        return kind, ""
+    if kind in "pim":
+        letter = draw(st.sampled_from(["P", "I", "M", "p", "m", "Q"]))
+        text = f"{letter}{draw(st.sampled_from([0, 1, 39, 139, 1000, 8191, 8192]))}"
+        return (f"{text}=", draw(_NUM)) if draw(st.booleans()) else (text, "")
+    if kind == "=":
+        return draw(st.sampled_from(["=", "->", "..2", "*2", "+", "-", "E3", ";x", "&2", "J/"])), ""
+    if kind == "x":
+        return draw(st.sampled_from(["VER", "K", "?", "J=", "\t", "M139->", "%50"])), ""
+    return " ", ""
+
+
+@settings(max_examples=150, deadline=None)
+@given(setup=st.lists(st.sampled_from(_SETUP), max_size=4),
+       shape=st.lists(st.tuples(_token(), st.booleans()), min_size=1, max_size=12),
+       other=st.lists(_NUM, min_size=12, max_size=12))
+def test_random_lines_run_the_same_through_plans(cfg, setup, shape, other):
+    pair = Pair(cfg)
+    for text in setup:
+        pair.run(text)
+    first = "".join(text + num + (" " if space else "") for (text, num), space in shape)
+    pair.run(first)
+    pair.ticks(3)
+    pair.run(first)
+    # the same text with other numbers: what was compiled from the first line runs them
+    nums = iter(other)
+    second = "".join(text + (next(nums) if num else "") + (" " if space else "")
+                     for (text, num), space in shape)  # fmt: skip
+    pair.run(second)
