@@ -1,4 +1,11 @@
-"""`umac-ctrl dry-run` as a real process against the emulator process it starts."""
+"""`umac-ctrl dry-run` as a real process against the emulator process it starts.
+
+These are real-time smoke tests: one run per link, the signal stop, the command's output.
+Runs that must complete use the ``smoke_config`` fixture (tests/conftest.py: the product's
+config with relaxed safety limits, so that a loaded machine's stalls cannot abort them); their
+bounds are physical. The logic of faults and limits is asserted in virtual time
+(tests/runtime/test_stepped.py, tests/reliability/test_fault_matrix.py).
+"""
 
 from __future__ import annotations
 
@@ -11,15 +18,17 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from helpers import CLI, json_result, umac_ctrl
 
+from umac_ctrl.config import load_config
 from umac_ctrl.logs.reader import read_log
 from umac_ctrl.runtime.emulator_process import EmulatorProcess
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 
 
-def _check_completed(res: dict, log_path, cycles: int) -> None:
+def _check_completed(res: dict, log_path, cycles: int, config) -> None:
     loop = res["loop"]
     assert res["stop_reason"] == "completed"
     assert not res["diverged"]
@@ -28,37 +37,56 @@ def _check_completed(res: dict, log_path, cycles: int) -> None:
     assert loop["round_trips_per_cycle"] == 1.0
     assert [j["name"] for j in res["joints"]][:3] == ["left_slider_1", "left_slider_2",
                                                       "left_wheel"]
-    assert all(j["rmse"] < 0.02 for j in res["joints"])
+    # Not a tracking figure (a loaded machine misses most cycles): a completed run never had
+    # an error beyond the following-error limit, so neither has its RMSE.
+    limits = load_config(config).safety.following_error_limit
+    assert all(0 < j["rmse"] <= lim for j, lim in zip(res["joints"], limits, strict=True))
     log = read_log(log_path)
     assert log.complete and log.stop_reason == "completed"
     assert log.cycles == loop["cycles"]
 
 
 @pytest.mark.parametrize("transport", ["tcp", "udp"])
-def test_dry_run_over_ethernet(tmp_path, transport):
+def test_dry_run_over_ethernet(tmp_path, smoke_config, transport):
+    log = tmp_path / "run.mcap"
+    proc = umac_ctrl("dry-run", "--config", str(smoke_config), "--duration", "2",
+                     "--transport", transport, "--json", "--log", str(log), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    res = json_result(proc)
+    assert res["controller"] == "iftstsmc"
+    assert res["log"] == str(log)
+    _check_completed(res, log, 2000, smoke_config)
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("transport", ["tcp", "udp"])
+def test_dry_run_completes_with_the_product_limits(tmp_path, transport):
+    # The default config's 20-ms timeout, 50-ms watchdog and following-error limits, and
+    # millimetre tracking: what an idle machine keeps at 1 kHz.
     log = tmp_path / "run.mcap"
     proc = umac_ctrl("dry-run", "--duration", "3", "--transport", transport, "--json",
                      "--log", str(log), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     res = json_result(proc)
-    assert res["controller"] == "iftstsmc"
-    assert res["log"] == str(log)
-    _check_completed(res, log, 3000)
+    _check_completed(res, log, 3000, CONFIG_DIR / "emulator.yaml")
+    assert all(j["rmse"] < 0.02 for j in res["joints"])
 
 
-def test_dry_run_over_the_pty_serial_link_at_a_lower_rate(tmp_path):
+def test_dry_run_over_the_pty_serial_link_at_a_lower_rate(tmp_path, smoke_config):
     log = tmp_path / "run.mcap"
-    proc = umac_ctrl("dry-run", "--duration", "3", "--transport", "serial", "--rate", "200",
-                     "--controller", "pd", "--json", "--log", str(log), cwd=tmp_path)
+    proc = umac_ctrl("dry-run", "--config", str(smoke_config), "--duration", "2",
+                     "--transport", "serial", "--rate", "200", "--controller", "pd", "--json",
+                     "--log", str(log), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     res = json_result(proc)
     assert res["controller"] == "pd" and res["loop"]["rate_hz"] == 200.0
-    _check_completed(res, log, 600)
+    _check_completed(res, log, 400, smoke_config)
 
 
-def test_emulator_args_reach_the_emulator(tmp_path):
+def test_emulator_args_reach_the_emulator(tmp_path, smoke_config):
     # A 3-ms command latency: every reply comes after the next 1-ms deadline.
-    proc = umac_ctrl("dry-run", "--duration", "0.5", "--transport", "udp", "--json",
+    proc = umac_ctrl("dry-run", "--config", str(smoke_config), "--duration", "0.5",
+                     "--transport", "udp", "--json",
                      "--log", str(tmp_path / "r.mcap"), "--emulator-arg=--latency-us=3000",
                      cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -68,19 +96,11 @@ def test_emulator_args_reach_the_emulator(tmp_path):
     assert loop["cycles"] + loop["missed"] == 500
 
 
-def test_human_output_and_default_log_location(tmp_path):
-    proc = umac_ctrl("dry-run", "--duration", "1", "--transport", "udp", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert "left_slider_1" in proc.stdout and "round trips per cycle 1.000" in proc.stdout
-    logs = list((tmp_path / "runs").glob("*-iftstsmc.mcap"))
-    assert len(logs) == 1 and read_log(logs[0]).complete
-
-
-def test_live_status_line_on_a_terminal(tmp_path):
+def test_human_output_status_line_and_default_log_location(tmp_path, smoke_config):
     master, slave = os.openpty()
     try:
-        proc = subprocess.run([*CLI, "dry-run", "--duration", "2.2", "--transport", "udp",
-                               "--log", str(tmp_path / "r.mcap")], cwd=tmp_path,
+        proc = subprocess.run([*CLI, "dry-run", "--config", str(smoke_config),
+                               "--duration", "2.2", "--transport", "udp"], cwd=tmp_path,
                               stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL,
                               text=True, timeout=60)
         os.close(slave)
@@ -102,13 +122,18 @@ def test_live_status_line_on_a_terminal(tmp_path):
     status = seen.decode()
     assert status.count("\r") >= 2 and " cycles " in status and "late p99" in status
     assert "cycles" not in proc.stdout.splitlines()[0]  # the table, not the status, on stdout
+    assert "left_slider_1" in proc.stdout and "round trips per cycle 1.000" in proc.stdout
+    logs = list((tmp_path / "runs").glob("*-iftstsmc.mcap"))
+    assert len(logs) == 1 and read_log(logs[0]).complete
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_stops_the_run_and_closes_the_log(tmp_path, sig):
+def test_a_signal_stops_the_run_and_closes_the_log(tmp_path, smoke_config):
+    # SIGTERM (systemctl stop) through the command; both signals, with every motor checked
+    # killed in the emulator, in test_dry_run_faults.py.
+    sig = signal.SIGTERM
     log = tmp_path / "run.mcap"
-    proc = subprocess.Popen([*CLI, "dry-run", "--duration", "20", "--transport", "udp",
-                             "--json", "--log", str(log)], cwd=tmp_path,
+    proc = subprocess.Popen([*CLI, "dry-run", "--config", str(smoke_config), "--duration", "20",
+                             "--transport", "udp", "--json", "--log", str(log)], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
@@ -173,12 +198,11 @@ def test_run_asks_for_confirmation(tmp_path):
     assert "Type 'yes'" in proc.stderr and "not confirmed" in proc.stderr
 
 
-def test_run_refuses_a_controller_that_says_it_is_emulated(tmp_path):
+def test_run_refuses_a_controller_that_says_it_is_emulated(tmp_path, smoke_config):
     with EmulatorProcess(CONFIG_DIR / "emulator.yaml", tcp=False, udp=True) as emu:
-        text = (CONFIG_DIR / "emulator.yaml").read_text()
-        text = text.replace("url: udp://127.0.0.1:0", f"url: udp://{emu.endpoints['udp']}")
-        text = text.replace("target: emulator ", "target: umac ")
-        (tmp_path / "disguised.yaml").write_text(text)
+        doc = yaml.safe_load(smoke_config.read_text())  # its timeout: a loaded machine
+        doc["transport"].update(url=f"udp://{emu.endpoints['udp']}", target="umac")
+        (tmp_path / "disguised.yaml").write_text(yaml.safe_dump(doc))
         proc = umac_ctrl("run", "--config", "disguised.yaml", "--yes", "--log", "r.mcap",
                          cwd=tmp_path)
         assert emu.control({"cmd": "state"})["all_killed"]  # nothing was enabled
@@ -187,8 +211,8 @@ def test_run_refuses_a_controller_that_says_it_is_emulated(tmp_path):
     assert read_log(tmp_path / "r.mcap").stop_reason == "refused: wrong target"
 
 
-def test_dry_run_with_sched_fifo_makes_both_sides_real_time(tmp_path):
-    text = (CONFIG_DIR / "emulator.yaml").read_text()
+def test_dry_run_with_sched_fifo_makes_both_sides_real_time(tmp_path, smoke_config):
+    text = smoke_config.read_text()
     assert "sched_fifo: false" in text
     (tmp_path / "fifo.yaml").write_text(text.replace("sched_fifo: false", "sched_fifo: true"))
     proc = umac_ctrl("dry-run", "--config", "fifo.yaml", "--duration", "1", "--json", cwd=tmp_path)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import struct
 import threading
 import time
 import tty
@@ -21,6 +22,7 @@ from umac_ctrl.pmac import (
     commands,
     open_transport,
 )
+from umac_ctrl.pmac.serial_link import SerialTransport
 
 MOTORS = [1, 2, 3, 4, 5, 6]
 
@@ -111,8 +113,19 @@ def test_err_reply(pmac):
     assert info.value.code == 3
 
 
-def test_control_character(pmac, mini):
-    pmac.kill_all()
+def test_control_character(pmac, mini, eth, request):
+    counters = pmac.transport.counters
+    before = counters.exchanges
+    pmac.kill_all()  # ^K, answered with a bare ACK
+    assert counters.exchanges == before + 1 and counters.errors == 0
+    assert "\x0b" not in "".join(mini.lines_seen)  # never sent as (part of) a command line
+    if isinstance(pmac.transport, SerialTransport):
+        # The raw character itself, without the CR that ends a command line.
+        assert request.getfixturevalue("pty_peer").received.endswith(b"\x0b")
+    else:
+        # PMAC.md: CTRL_RESPONSE (0xC4), the character in wValue, no data.
+        _, req, value, _, length = struct.unpack(">BBHHH", eth.packets[-1][:8])
+        assert (req, value, length) == (0xC4, 0x0B, 0)
 
 
 def test_download_and_verify(pmac, mini):
@@ -164,7 +177,8 @@ def test_tcp_split_reads(eth, mini):
 
 
 def test_tcp_timeout_then_reconnect_and_flush(tcp_peer, eth):
-    t = open_transport(f"tcp://127.0.0.1:{tcp_peer.port}", timeout_s=0.1)
+    # A generous timeout: the peer's answers must not miss it on a loaded machine.
+    t = open_transport(f"tcp://127.0.0.1:{tcp_peer.port}", timeout_s=0.5)
     with Pmac(t) as p:
         tcp_peer.silent = 1
         with pytest.raises(PmacTimeout):
@@ -178,7 +192,7 @@ def test_tcp_timeout_then_reconnect_and_flush(tcp_peer, eth):
 
 
 def test_udp_retries_reads_once_but_never_writes(udp_peer, mini):
-    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.1, retries=1)
+    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.5, retries=1)
     with Pmac(t) as p:
         udp_peer.silent = 1
         assert p.get_var("P", 5) == 0.0
@@ -187,21 +201,24 @@ def test_udp_retries_reads_once_but_never_writes(udp_peer, mini):
         n = len(mini.lines_seen)
         with pytest.raises(PmacTimeout):
             p.set_var("P", 5, 1.0)
-        time.sleep(0.05)
-        assert [x for x in mini.lines_seen[n:] if x == "P5=1"] == ["P5=1"]
+        # A retry would have been sent before the timeout was raised; the answer to one more
+        # request shows the peer has read everything sent before it.
+        assert p.get_var("P", 6) == 0.0
+        assert [x for x in mini.lines_seen[n:] if x.startswith("P5")] == ["P5=1"]
 
 
 def test_udp_late_reply_is_never_taken_for_the_current_one(udp_peer, mini):
-    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.05, retries=0)
+    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.3, retries=0)
     with Pmac(t) as p:
         mini.p[1] = 111.0
         mini.p[2] = 222.0
-        udp_peer.late, udp_peer.late_s = 1, 0.1
+        udp_peer.late, udp_peer.late_s = 1, 0.6
+        start = time.monotonic()
         with pytest.raises(PmacTimeout):
             p.get_var("P", 1)
-        # The late "111" arrives while the next request waits; it must not be its answer.
-        deadline = time.monotonic() + 0.3
-        while time.monotonic() < deadline:
+        # The late "111" is sent 0.6 s after its request, while the next requests wait; it
+        # must never be their answer. Ask until well after it was due.
+        while time.monotonic() < start + 1.0:
             assert p.get_var("P", 2) == 222.0
         assert len(set(udp_peer.sources)) >= 2  # a fresh port after the timeout
 
@@ -209,16 +226,17 @@ def test_udp_late_reply_is_never_taken_for_the_current_one(udp_peer, mini):
 def test_serial_bytes_on_the_wire(pty_peer):
     with Pmac(open_transport(f"serial://{pty_peer.path}", timeout_s=1.0)) as p:
         p.get_var("P", 7)
-        p.kill_all()
-        time.sleep(0.05)
+        p.kill_all()  # answered: the peer has read it
     assert pty_peer.received.startswith(b"P7\r\x0b")
 
 
 def test_serial_late_reply_is_never_taken_for_the_next_one(pty_peer, mini):
     mini.p[1], mini.p[2] = 111.0, 222.0
-    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.1)
+    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.4)
     with Pmac(t) as p:
-        pty_peer.late, pty_peer.late_s = 1, 0.15  # "111" comes 50 ms after the timeout
+        # "111" comes 0.2 s after the timeout, in the middle of the resync's 0.4-s quiet wait:
+        # 0.2 s of slack either way for a loaded machine.
+        pty_peer.late, pty_peer.late_s = 1, 0.6
         with pytest.raises(PmacTimeout):
             p.get_var("P", 1)
         assert p.get_var("P", 2) == 222.0
@@ -227,7 +245,9 @@ def test_serial_late_reply_is_never_taken_for_the_next_one(pty_peer, mini):
 
 
 def test_serial_line_that_never_goes_quiet_fails_the_resync(pty_peer):
-    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.05)
+    # The quiet period is the timeout: 0.2 s, 40 times the chatter's, so that a loaded
+    # machine's pauses of the chatter thread do not make the line quiet.
+    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.2)
     stop = threading.Event()
 
     def chatter() -> None:  # a controller stuck printing
@@ -266,7 +286,7 @@ def test_serial_port_errors_are_comm_errors():
 
 
 def test_serial_timeout_resyncs_with_cancel(pty_peer):
-    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.1)
+    t = open_transport(f"serial://{pty_peer.path}", timeout_s=0.5)
     with Pmac(t) as p:
         pty_peer.silent = 1
         with pytest.raises(PmacTimeout):

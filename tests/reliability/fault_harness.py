@@ -74,13 +74,16 @@ class Outcome:
 
 
 class FaultedDryRun:
-    """One dry-run over ``transport`` with ``inject(control, emulator_pid)`` applied once the
-    loop has run ``warmup_cycles`` cycles."""
+    """One dry-run over ``transport`` (``config``: the default one unless given) with
+    ``inject(control, emulator_pid)`` applied once the loop has run ``warmup_cycles`` cycles."""
 
-    def __init__(self, tmp_path: Path, transport: str, duration: float) -> None:
+    def __init__(self, tmp_path: Path, transport: str, duration: float,
+                 config: Path | None = None) -> None:
         self.log_path = tmp_path / f"{transport}.mcap"
         args = ["dry-run", "--json", "--transport", transport, "--duration", str(duration),
                 "--log", str(self.log_path)]
+        if config is not None:
+            args += ["--config", str(config)]
         if transport == "serial":
             args += SERIAL_ARGS
         self.proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE,

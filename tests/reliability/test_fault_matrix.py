@@ -1,170 +1,219 @@
-"""The fault matrix: every transport × every fault the emulator can inject, through a real
-`umac-ctrl dry-run` process (see fault_harness).
+"""The fault matrix in virtual time: every fault the emulator can inject, through the stepped
+full stack (stepped_faults), at the Ethernet loops' 1 kHz (IFTSTSMC) and at the serial loop's
+200 Hz (PD).
 
-Each cell states the designed outcome and asserts it: either tolerated (the run completes,
-exit 0, the failures counted) or detected (exit 1 within a stated number of cycles, the stop
-reason in --json and in the log's stop event). Every cell also asserts: no traceback on stderr,
-the log complete and read back, and the motors killed in the emulator at the end (read through
-its control endpoint) where the emulator is still there to ask.
+Each cell states the designed outcome and asserts it to the cycle: either tolerated (the run
+completes, exit 0, the failures counted) or detected (exit 1 after exactly the stated number of
+cycles from the first faulted one, the stop reason in the result and in the log's stop event).
+The runs are deterministic for the config's seed, so the counts are exact; where a count is a
+consequence of the design (a timeout per cycle, a reply per delay) it is computed, not copied.
+Every cell also asserts: the log complete and read back, its last `stopped:` event equal to the
+result's stop reason, and every motor killed in the emulator at the end (when it is still there).
+
+Over real sockets and processes: test_fault_matrix_sockets.py (the TCP close in the default
+run, where the fault lives in the socket layer; the whole matrix with -m slow).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
 from dataclasses import dataclass
 
 import pytest
-from fault_harness import (
+from stepped_faults import (
     CFG,
-    HEARTBEAT,
-    FaultedDryRun,
-    Outcome,
-    kill_emulator,
+    Inject,
+    VirtualOutcome,
+    emulator_gone,
+    faulted_run,
     plc_kill,
-    pulse_faults,
     set_faults,
 )
-from reliability_helpers import Control
 
-DURATION = 2.0
+from umac_ctrl.config import override
+
+DURATION = 0.4  # virtual seconds
 MAX_FAIL = CFG.safety.max_comm_failures
-# The fault is applied between two cycles and its start is read back a moment later, so the
-# count of cycles from it to the stop may include one or two cycles run before it took effect.
-SLACK = 2
-COMM_BOUND = MAX_FAIL + SLACK
-# Some corrupted replies still parse (a flipped digit) and restart the failure count; measured
-# up to 16 cycles over UDP/TCP.
+TIMEOUT_MS = CFG.transport.timeout_ms
+# Corrupted replies: measured 16 cycles to the abort; replies that still parse may delay it,
+# never by more than a few runs of failures.
 CORRUPT_BOUND = 4 * MAX_FAIL
-# A flipped byte that still parses is caught by a plausibility check instead of the parser;
-# an amplifier bit flipped from 1 to 0 reads as a kill by the controller (a safe false alarm).
-CORRUPT_CAUSES = ("comm_failures", "heartbeat_echo", "following_error", "joint_limit",
-                  "motors_killed")
+
+
+@dataclass(frozen=True)
+class Loop:
+    """A loop configuration of the matrix, with its fault's start and its delay cell."""
+
+    cfg: object
+    after: int  # the fault is applied once this cycle is done (0.1 s into the run)
+    delay_ms: float  # beyond the loop period, within the transport timeout
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.cfg.loop.rate_hz
+
+
+LOOPS = {
+    "1kHz": Loop(CFG, 100, 5.0),
+    "200Hz-pd": Loop(override(override(CFG, "loop.rate_hz", 200.0), "controller.name", "pd"),
+                     20, 15.0),
+}
 
 
 @dataclass(frozen=True)
 class Fault:
-    name: str
-    inject: Callable[[Control, int], None]
+    inject: Inject | None  # None: the loop's delay cell
     tolerated: bool
-    causes: tuple[str, ...] = ("comm_failures",)
-    bound: int = COMM_BOUND
+    cause: str = "comm_failures"
+    # Cycles from the first faulted one to the stop, per loop (detected faults; None: not a
+    # design figure, see "corrupt").
+    to_stop: dict[str, int] | None = None
     emulator_survives: bool = True
+    times_out: bool = False  # no reply ever comes in time: each failure waits out the timeout
 
 
+EVERY_FAILS = {"1kHz": MAX_FAIL, "200Hz-pd": MAX_FAIL}  # every faulted exchange fails
 FAULTS = {
-    "drop": Fault("dropped replies (5 %)", set_faults(drop=0.05), tolerated=True),
-    "delay": Fault("delay 5 ms (beyond the 1-ms cycle)", set_faults(delay_ms=5.0),
-                   tolerated=True),
-    "delay-timeout": Fault("delay 40 ms (beyond the 20-ms timeout)",
-                           set_faults(delay_ms=40.0), tolerated=False),
-    "corrupt": Fault("corrupted bytes (every reply)", set_faults(corrupt=1.0), tolerated=False,
-                     causes=CORRUPT_CAUSES, bound=CORRUPT_BOUND),
-    "truncate": Fault("truncated replies", set_faults(truncate=1.0), tolerated=False),
-    "duplicate": Fault("duplicated replies", set_faults(duplicate=1.0), tolerated=True),
+    "drop": Fault(set_faults(drop=0.05), tolerated=True),
+    "delay": Fault(None, tolerated=True),
+    "delay-timeout": Fault(set_faults(delay_ms=2 * TIMEOUT_MS), tolerated=False,
+                           to_stop=EVERY_FAILS, times_out=True),
+    # Some corrupted replies still parse (a flipped digit) and restart the failure count, so
+    # when the fifth failure in a row comes depends on the replies' digits (16 cycles at both
+    # rates with this seed and this plant): check_comm_abort asserts it to the cycle, and
+    # CORRUPT_BOUND bounds it.
+    "corrupt": Fault(set_faults(corrupt=1.0), tolerated=False),
+    "truncate": Fault(set_faults(truncate=1.0), tolerated=False, to_stop=EVERY_FAILS),
+    # A duplicate arrives with its original and is discarded before the next request.
+    "duplicate": Fault(set_faults(duplicate=1.0), tolerated=True),
     # The heartbeat read back at the end of each reply ties it to its request.
-    "stale": Fault("reply to the previous request", set_faults(stale=1.0), tolerated=False),
-    "stall": Fault("silent controller", set_faults(stall=True), tolerated=False),
-    "close": Fault("connection closed (TCP)", pulse_faults(0.05, close_after=1),
-                   tolerated=True),
-    "kill-emulator": Fault("emulator process killed", kill_emulator, tolerated=False,
-                           emulator_survives=False),
-    # The amplifier bits are read before the line's #nO writes: the first cycle after the
-    # PLC's scan sees the kill. The PLC is downloaded and enabled through the control socket
-    # while the loop runs, so its first scan lands a cycle or two after the fault's start.
-    "plc-kill": Fault("PLC-side kill while running", plc_kill, tolerated=False,
-                      causes=("motors_killed",), bound=3 + SLACK),
+    "stale": Fault(set_faults(stale=1.0), tolerated=False, to_stop=EVERY_FAILS),
+    "stall": Fault(set_faults(stall=True), tolerated=False, to_stop=EVERY_FAILS,
+                   times_out=True),
+    "emulator-gone": Fault(emulator_gone, tolerated=False, to_stop=EVERY_FAILS,
+                           emulator_survives=False, times_out=True),
+    # The amplifier bits are read before the line's #nO writes. The PLC is downloaded before
+    # the first faulted cycle's request and scans in the servo ticks after it, so the second
+    # faulted cycle's line reads the kill.
+    "plc-kill": Fault(plc_kill, tolerated=False, cause="motors_killed",
+                      to_stop={"1kHz": 2, "200Hz-pd": 2}),
 }
-TRANSPORTS = ("udp", "tcp", "serial")
-
-# Designed outcomes that are neither "tolerated" nor "detected within a bound of cycles".
-SLOW = {
-    # Each failed exchange costs a ^X resync with a ~0.2-s quiet period, so the loop runs only
-    # ~4 cycles a second; five failures in a row take over a second of the 1.7-s faulted run,
-    # and a corrupted reply that still parses restarts the count. Designed: the link is
-    # degraded (most cycles fail), the run ends safely either by an abort or by its end.
-    ("serial", "corrupt"),
-}
-CELLS = [(t, f) for t in TRANSPORTS for f in FAULTS if not (f == "close" and t != "tcp")]
+# The seeded drop cells: every dropped reply is one failed cycle, none is fatal.
+DROPPED = {"1kHz": 7, "200Hz-pd": 2}
+CELLS = [(loop, name) for loop in LOOPS for name in FAULTS]
 
 
-def _warmup(transport: str) -> int:
-    return 60 if transport == "serial" else 300  # about 0.3 s into the run
-
-
-def check_common(out: Outcome, fault: Fault) -> None:
-    assert "Traceback" not in out.stderr, out.stderr
-    assert out.result is not None, out.stderr
-    assert out.log is not None and out.log.complete
-    assert out.log.stop_reason == out.stop_reason
-    assert out.log.cycles == out.result["loop"]["cycles"]
-    assert out.log.events[-2]["message"] == f"stopped: {out.stop_reason}"
+def check_common(out: VirtualOutcome, fault: Fault) -> None:
+    result, log = out.result, out.log
+    assert log.complete
+    assert log.stop_reason == result.stop_reason
+    assert log.cycles == result.loop["cycles"]
+    assert log.events[-2]["message"] == f"stopped: {result.stop_reason}"
     if fault.emulator_survives:
-        assert out.motors_killed, out.last_state
+        assert out.motors_killed
     else:
-        assert "relying on the watchdog PLC" in out.stop_reason
+        assert not out.motors_killed  # nothing reached it: its clock stopped with it
+        assert result.stop_reason.endswith("relying on the watchdog PLC"), result.stop_reason
 
 
-def check_tolerated(out: Outcome) -> None:
-    # While the fault lasts, the reply to the stop path's kill may be lost too; the kill still
-    # reached the controller (asserted in check_common) and the reason says so.
-    assert out.exit_code == 0 and out.stop_reason.split(";")[0] == "completed", out.stop_reason
-    failures = out.result["loop"]["comm_failures"]
-    assert failures == int(out.log.loop["comm_fail"].sum())
-    assert failures < out.result["loop"]["cycles"] // 10
+def check_tolerated(out: VirtualOutcome) -> None:
+    result = out.result
+    assert result.exit_code == 0 and result.stop_reason == "completed", result.stop_reason
+    failures = result.loop["comm_failures"]
+    assert failures == int(out.log.loop["comm_fail"].sum()) == out.failures_after_injection
+    assert failures < result.loop["cycles"] // 10
 
 
-def check_detected(out: Outcome, fault: Fault) -> None:
-    assert out.exit_code == 1, out.stop_reason
-    assert any(out.stop_reason.startswith(f"abort: {c}") for c in fault.causes), out.stop_reason
-    assert out.cycles_to_stop() <= fault.bound, out.cycles_to_stop()
+def check_timeouts(out: VirtualOutcome, loop: Loop) -> None:
+    """Each failed cycle waits out its request's timeout and then its resync FLUSH's, in
+    virtual time: the fifth failure's cycle starts 4 · 2 timeouts after the first's."""
+    last = int(out.log.state["cycle"][-1])
+    per_failure = round(2 * TIMEOUT_MS * 1e-3 / loop.period_s)
+    assert last - out.link.inject_cycle == (MAX_FAIL - 1) * per_failure
 
 
-def check_slow(out: Outcome, fault: Fault) -> None:
-    if out.exit_code == 1:
-        assert any(out.stop_reason.startswith(f"abort: {c}") for c in fault.causes), \
-            out.stop_reason
+def check_detected(out: VirtualOutcome, fault: Fault, loop: str) -> None:
+    result = out.result
+    assert result.exit_code == 1 and result.aborted, result.stop_reason
+    assert result.abort_cause == fault.cause, result.stop_reason
+    assert result.stop_reason.startswith(f"abort: {fault.cause}: ")
+    if fault.to_stop is not None:
+        assert out.cycles_to_stop == fault.to_stop[loop]
     else:
-        assert out.stop_reason.split(";")[0] == "completed", out.stop_reason
-    assert out.comm_failures_after_injection() > 0
+        assert out.cycles_to_stop <= CORRUPT_BOUND
+    if fault.cause == "comm_failures":
+        check_comm_abort(out)
 
 
-def check_no_reenable(out: Outcome) -> None:
+def check_comm_abort(out: VirtualOutcome) -> None:
+    """The abort comes with the max_comm_failures-th failure in a row, not one cycle earlier
+    or later: the faulted cycles end in exactly one such run."""
+    cycles = out.log.state["cycle"]
+    failed = out.log.loop["comm_fail"][cycles >= out.link.inject_cycle].astype(bool).tolist()
+    runs, streak = [], 0
+    for f in failed:
+        streak = streak + 1 if f else 0
+        runs.append(streak)
+    assert runs[-1] == MAX_FAIL and max(runs[:-1], default=0) < MAX_FAIL, runs
+
+
+def check_no_reenable(out: VirtualOutcome) -> None:
     """Once the controller killed the motors, the host re-enables them only with the one line
     that read the kill (its #nO writes follow the amplifier reads), until the stop's ^K."""
-    killed = [s["all_killed"] for s in out.states]
-    first = killed.index(True) if True in killed else len(killed)
+    killed = [k for _, k in out.states]
+    assert True in killed
     last_cycle = int(out.log.state["cycle"][-1])
-    for s in out.states[first:]:
-        assert s["all_killed"] or s["p"][str(HEARTBEAT)] == last_cycle, \
+    for heartbeat, all_killed in out.states[killed.index(True):]:
+        assert all_killed or heartbeat == last_cycle, \
             "the host re-enabled motors the controller had killed"
 
 
-def run_cell(tmp_path, transport: str, name: str) -> Outcome:
-    fault = FAULTS[name]
-    out = FaultedDryRun(tmp_path, transport, DURATION).run(fault.inject, _warmup(transport))
+def check_delay(out: VirtualOutcome, loop: Loop) -> None:
+    """Each cycle waits for its reply, then skips the deadlines that passed meanwhile: one
+    cycle per delay from the fault to the end, the rest counted as missed."""
+    delay_s = loop.delay_ms * 1e-3
+    remaining_s = DURATION - out.link.inject_cycle * loop.period_s
+    assert out.cycles_to_stop == math.ceil(remaining_s / delay_s - 1e-9)
+    n_cycles = round(DURATION / loop.period_s)
+    assert out.result.loop["missed"] == n_cycles - out.result.loop["cycles"] > 0
+
+
+@pytest.mark.parametrize(("loop", "name"), CELLS, ids=[f"{lp}-{f}" for lp, f in CELLS])
+def test_fault_matrix(tmp_path, loop, name):
+    lp, fault = LOOPS[loop], FAULTS[name]
+    inject = fault.inject or set_faults(delay_ms=lp.delay_ms)
+    out = faulted_run(lp.cfg, tmp_path, inject, lp.after, DURATION,
+                      watch=name == "plc-kill")
     check_common(out, fault)
-    if name == "plc-kill":
-        check_no_reenable(out)
-    if (transport, name) in SLOW:
-        check_slow(out, fault)
-    elif fault.tolerated:
+    if fault.tolerated:
         check_tolerated(out)
-        if name == "drop":
-            assert out.comm_failures_after_injection() > 0
-        if name == "delay":
-            assert out.result["loop"]["missed"] > 0
     else:
-        check_detected(out, fault)
-    return out
+        check_detected(out, fault, loop)
+    if fault.times_out:
+        check_timeouts(out, lp)
+    if name == "drop":
+        assert out.failures_after_injection == DROPPED[loop]
+    elif name == "delay":
+        check_delay(out, lp)
+    elif name == "duplicate":
+        assert out.result.loop["cycles"] == round(DURATION / lp.period_s)  # costs no time
+    elif name == "plc-kill":
+        check_no_reenable(out)
 
 
-@pytest.mark.parametrize(("transport", "name"), CELLS, ids=[f"{t}-{f}" for t, f in CELLS])
-def test_fault_matrix(tmp_path, transport, name):
-    run_cell(tmp_path, transport, name)
+def test_a_faulted_cell_is_repeatable(tmp_path):
+    """Same seed, same fault, same cycle: the same run, bit for bit."""
+    lp = LOOPS["1kHz"]
+    a, b = (faulted_run(lp.cfg, tmp_path / d, set_faults(corrupt=1.0), lp.after, 0.15)
+            for d in "ab")
+    assert a.result.stop_reason == b.result.stop_reason
+    assert (a.log.state["q"] == b.log.state["q"]).all()
+    assert (a.log.loop["comm_fail"] == b.log.loop["comm_fail"]).all()
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("repeat", range(5))
-@pytest.mark.parametrize(("transport", "name"), CELLS, ids=[f"{t}-{f}" for t, f in CELLS])
-def test_fault_matrix_repeated(tmp_path, transport, name, repeat):
-    run_cell(tmp_path, transport, name)
+def test_the_heartbeat_is_the_cycle(tmp_path):
+    """The harness's fault start is read from the heartbeat: it must be the loop's cycle."""
+    lp = LOOPS["1kHz"]
+    out = faulted_run(lp.cfg, tmp_path, lambda link: None, lp.after, 0.15)
+    assert out.link.inject_cycle == lp.after + 1
+    assert out.link.heartbeat() == out.log.state["cycle"][-1]

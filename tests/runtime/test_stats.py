@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from umac_ctrl.runtime.stats import LogHistogram, LoopStats, Welford
@@ -21,6 +21,11 @@ def test_welford_matches_numpy(xs):
     assert w.mean == pytest.approx(np.mean(xs), rel=1e-9, abs=1e-6)
     assert w.variance == pytest.approx(np.var(xs, ddof=1), rel=1e-7, abs=1e-3)
     assert (w.min, w.max) == (min(xs), max(xs))
+
+
+def test_examples_have_no_deadline():
+    # tests/conftest.py's profile: an example's time is not what these tests measure.
+    assert settings.default.deadline is None
 
 
 def test_empty_welford_snapshot_is_zeros():

@@ -6,6 +6,7 @@ and must end with every motor killed in the emulator and the log closed with the
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import tracemalloc
@@ -19,7 +20,7 @@ from umac_ctrl.logs.reader import read_log
 from umac_ctrl.pmac import codec
 from umac_ctrl.runtime import service as service_module
 from umac_ctrl.runtime.service import TargetMismatch
-from umac_ctrl.runtime.stepped import make_emulator, stepped_run
+from umac_ctrl.runtime.stepped import SteppedLink, make_emulator, stepped_run
 from umac_ctrl.simulation import simulate_run
 from umac_ctrl.trajectory import trajectory_from_config
 
@@ -29,20 +30,19 @@ def cfg():
     return load_config(default_config_path())
 
 
-def _run(cfg, tmp_path, duration, at_second=None, **kw):
-    """A stepped run; ``at_second(emulator, k)`` is called once per virtual second."""
-    emu = make_emulator(cfg)
+# Pushes are applied once the loop has written this heartbeat (0.2 s into the run): the first
+# cycle that can see them is AFTER + 1.
+AFTER = 200
+
+
+def _run(cfg, tmp_path, duration, push=None, **kw):
+    """A stepped run; ``push(emulator)`` is applied once, after cycle AFTER."""
+    link = SteppedLink(make_emulator(cfg), heartbeat_var=cfg.safety.heartbeat_var)
+    if push is not None:
+        link.at_cycle(AFTER, lambda lk: push(lk.emulator))
     log = tmp_path / "run.mcap"
-    calls = []
-
-    def on_stats(snap):
-        calls.append(snap["cycles"])
-        if at_second is not None:
-            at_second(emu, len(calls))
-
-    result = stepped_run(cfg, emulator=emu, duration=duration, log_path=log,
-                         on_stats=on_stats, **kw)
-    return result, emu, read_log(log)
+    result = stepped_run(cfg, link=link, duration=duration, log_path=log, **kw)
+    return result, link.emulator, read_log(log)
 
 
 def _assert_safe_end(result, emu, log):
@@ -97,8 +97,15 @@ def test_the_loop_keeps_no_memory_per_cycle(cfg, tmp_path):
         if n in (2, 3):  # both after start(), so the same objects are traced in each
             snaps.append(tracemalloc.take_snapshot())
 
+    emu, seconds = make_emulator(cfg), []
+
+    def on_stats(_snap):
+        seconds.append(1)
+        at_second(emu, len(seconds))
+
     try:
-        _run(cfg, tmp_path, 3.1, at_second)
+        stepped_run(cfg, emulator=emu, duration=3.1, log_path=tmp_path / "run.mcap",
+                    on_stats=on_stats)
     finally:
         tracemalloc.stop()
     grown = [
@@ -117,14 +124,14 @@ def test_the_loop_keeps_no_memory_per_cycle(cfg, tmp_path):
         (lambda emu: emu.offset(0, 0.4), "joint_limit"),  # slider 1 at ~0.21 m → 0.61 > 0.57
         (lambda emu: emu.offset(2, 0.5), "following_error"),  # wheel: |e| 0.5 > 0.2 rad
         (lambda emu: emu.command("DISABLE PLC 1"), "heartbeat_echo"),  # echo stops
+        # A NaN in the plant never reaches the controller as NaN: the emulated encoder turns
+        # it into an absurd count (as a broken encoder would), which the limit check refuses.
+        pytest.param(lambda emu: emu.offset(1, math.nan), "joint_limit",
+                     marks=pytest.mark.filterwarnings("ignore:invalid value encountered in cast")),
     ],
 )
 def test_abort_causes_end_with_motors_killed(cfg, tmp_path, push, cause):
-    def at_second(emu, n):
-        if n == 1:
-            push(emu)
-
-    result, emu, log = _run(cfg, tmp_path, 3.0, at_second)
+    result, emu, log = _run(cfg, tmp_path, 1.0, push)
     assert result.aborted and result.abort_cause == cause, result.stop_reason
     assert result.exit_code == 1
     assert result.stop_reason.startswith(f"abort: {cause}: ")
@@ -137,26 +144,24 @@ def _plc_kill(emu):
 
 
 @pytest.mark.parametrize(
-    "kill",
+    ("kill", "first_seen"),
     [
-        _plc_kill,  # a PLC's CMD^K, once
-        lambda emu: emu.serial_feed(b"\x0b"),  # ^K typed at a terminal on the serial port
-        lambda emu: emu.set_var("P", 1003, 1),  # the watchdog's trip latched (P1003)
+        (_plc_kill, 2),  # a PLC's CMD^K, once
+        (lambda emu: emu.serial_feed(b"\x0b"), 1),  # ^K typed at a terminal on the serial port
+        (lambda emu: emu.set_var("P", 1003, 1), 2),  # the watchdog's trip latched (P1003)
     ],
     ids=["plc", "terminal", "watchdog"],
 )
-def test_a_kill_by_the_controller_aborts_the_run(cfg, tmp_path, kill):
-    def at_second(emu, n):
-        if n == 1:
-            kill(emu)
-
-    result, emu, log = _run(cfg, tmp_path, 3.0, at_second)
+def test_a_kill_by_the_controller_aborts_the_run(cfg, tmp_path, kill, first_seen):
+    result, emu, log = _run(cfg, tmp_path, 1.0, kill)
     assert result.abort_cause == "motors_killed", result.stop_reason
     assert result.stop_reason.startswith(
         "abort: motors_killed: motor #1 (left_slider_1) killed by the controller")
     assert result.exit_code == 1
-    # The kill lands in the servo ticks after cycle 1000; the next cycle line reads it.
-    assert result.loop["cycles"] <= 1002
+    # The amplifier bits are read before the line's #nO writes: the first line after the kill
+    # reads it (AFTER + 1 for a kill at once, AFTER + 2 when a PLC scan after that line's
+    # request does it), and that cycle is the last.
+    assert result.loop["cycles"] == AFTER + first_seen + 1
     _assert_safe_end(result, emu, log)
 
 
@@ -183,6 +188,9 @@ class LossyLink:
     def advance(self, seconds: float) -> int:
         return self.emu.advance(seconds)
 
+    def get_var(self, letter: str, n: int) -> float:
+        return self.emu.get_var(letter, n)
+
 
 def test_a_lost_kill_reply_is_retried(cfg, tmp_path):
     link = LossyLink(make_emulator(cfg), lose_kills=1)
@@ -194,16 +202,14 @@ def test_a_lost_kill_reply_is_retried(cfg, tmp_path):
 
 def test_a_dead_link_ends_with_bounded_kill_attempts(cfg, tmp_path):
     link = LossyLink(make_emulator(cfg))
-
-    def on_stats(snap):
-        link.lose_all = True
-
-    result = stepped_run(cfg, emulator=link, duration=3.0, log_path=tmp_path / "r.mcap",
-                         on_stats=on_stats)
+    wire = SteppedLink(link, heartbeat_var=cfg.safety.heartbeat_var)
+    wire.at_cycle(AFTER, lambda _: setattr(link, "lose_all", True))
+    result = stepped_run(cfg, link=wire, duration=1.0, log_path=tmp_path / "r.mcap")
     assert result.abort_cause == "comm_failures"
     assert result.stop_reason.endswith(
         "; kill failed: ^K, #1K, #2K, #3K, #4K, #5K, #6K not acknowledged after 3 attempts "
-        "(last: PmacTimeout: the in-process peer sent no reply), relying on the watchdog PLC")
+        "(last: PmacTimeout: no reply from the in-process peer within 0.02 s), relying on the "
+        "watchdog PLC")
     assert link.kills_sent == service_module.KILL_ATTEMPTS
     assert link.emu.snapshot()["all_killed"]  # the requests themselves got through
 
@@ -217,13 +223,11 @@ def test_emulator_time_follows_many_short_steps(cfg):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_mid_run_stops_safely(cfg, tmp_path, sig):
-    def at_second(emu, n):
-        os.kill(os.getpid(), sig)
-
-    result, emu, log = _run(cfg, tmp_path, 3.0, at_second)
+    result, emu, log = _run(cfg, tmp_path, 1.0, lambda _: os.kill(os.getpid(), sig))
     assert result.stop_reason == f"signal {sig.name}"
     assert result.exit_code == 1 and not result.aborted
-    assert 1000 <= result.loop["cycles"] <= 1002
+    # Sent during cycle AFTER + 1's exchange, seen before the next cycle starts.
+    assert result.loop["cycles"] == AFTER + 2
     _assert_safe_end(result, emu, log)
 
 
