@@ -15,11 +15,14 @@ import sys
 
 from umac_ctrl.config import parse_transport_url
 from umac_ctrl.errors import UsageError
+from umac_ctrl.pmac.urls import TRANSPORTS
 from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
+from umac_ctrl.runtime.preflight.store import emulator_link, warn_above_preflight
 from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_printer
 from umac_ctrl.runtime.session import run_session
 
-SCHEMES = ("tcp", "udp", "serial")
+#: The transports whose emulator endpoint dry-run can open (the table says which).
+SCHEMES = tuple(name for name, scheme in TRANSPORTS.items() if scheme.emulator_endpoint)
 # Options dry-run sets itself: passing them through would cut it off from its emulator.
 WIRED_OPTIONS = ("--tcp", "--udp", "--pty", "--ready-file", "--config")
 
@@ -43,10 +46,11 @@ def emulator_args(args: list[str]) -> tuple[str, ...]:
 
 def emulator_url(scheme: str, endpoints: dict[str, str], config_url: str) -> str:
     """The URL of the started emulator's endpoint for ``scheme``."""
+    endpoint = endpoints[TRANSPORTS[scheme].emulator_endpoint]
     if scheme == "serial":
         baud = parse_transport_url(config_url).baud if config_url.startswith("serial") else None
-        return f"serial://{endpoints['pty']}" + (f"?baud={baud}" if baud else "")
-    return f"{scheme}://{endpoints[scheme]}"
+        return f"serial://{endpoint}" + (f"?baud={baud}" if baud else "")
+    return f"{scheme}://{endpoint}"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,9 +60,11 @@ def run(args: argparse.Namespace) -> int:
                          "drives only the emulator (use `umac-ctrl run` for the UMAC)")
     scheme = args.transport or parse_transport_url(cfg.transport.url).scheme
     if scheme not in SCHEMES:
-        raise UsageError(f"--transport: dry-run needs tcp, udp or serial, got {scheme!r}")
-    emulator = EmulatorProcess(cfg.source, tcp=scheme == "tcp", udp=scheme == "udp",
-                               pty=scheme == "serial", extra_args=emulator_args(args.emulator_arg))
+        raise UsageError(f"--transport: dry-run needs {', '.join(SCHEMES)}, got {scheme!r}")
+    warn_above_preflight(cfg, emulator_link(scheme, emulator_args(args.emulator_arg)), "dry-run")
+    wanted = TRANSPORTS[scheme].emulator_endpoint
+    emulator = EmulatorProcess(cfg.source, tcp=wanted == "tcp", udp=wanted == "udp",
+                               pty=wanted == "pty", extra_args=emulator_args(args.emulator_arg))
     try:
         endpoints = emulator.start()
     except EmulatorStartError as exc:
