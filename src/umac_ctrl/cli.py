@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check-config": ("check_config", "validate a config file"),
     "bounds": ("bounds", "fixed-time figures of a controller's gain set"),
     "bench": ("bench", "run every benchmark and print one table"),
+    "preflight": ("preflight", "read-only check: will this PC and link hold the loop's rate?"),
 }
 
 EXIT_OK = 0

@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from umac_ctrl.errors import UsageError
+from umac_ctrl.runtime.preflight.store import warn_above_preflight
 from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_printer
 from umac_ctrl.runtime.session import run_session
 
@@ -38,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     if cfg.transport.target != "umac":
         raise UsageError(f"{cfg.source}: transport.target is {cfg.transport.target!r}: run drives "
                          "only the real UMAC (use `umac-ctrl dry-run` for the emulator)")
+    warn_above_preflight(cfg, cfg.transport.url, "run")
     if not args.yes and not confirm(cfg):
         raise UsageError("not confirmed; nothing was sent to the controller")
     result = run_session(cfg, cfg.transport.url, expect_emulator=False, duration=args.duration,

@@ -1,0 +1,8 @@
+"""Preflight tests build on the transport tests' recording peer (tests/pmac/pmac_peer.py)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "pmac"))
