@@ -7,7 +7,11 @@ is kept side-major — arrays of 2R, the left side's runs then the right side's 
 equation evaluates both sides in one call.
 Per run the load varies by ±``load_spread`` (uniform), friction by a factor in
 ``friction_range`` (log-uniform, so ×0.5 and ×2 are equally likely) and the disturbance sines
-get random phases — all drawn from one generator seeded once.
+get random phases — all drawn from one generator seeded once. With ``asymmetry_spread`` S > 0
+each run also gets sides of its own around ``plant.asymmetry`` (uniform, from a generator
+derived from the same seed, so the draws above stay as they are): the left side's share of the
+car body 1 + 2·offset/rod_length ± S (the right's is 2 minus it), each side's friction and
+drive gain × (1 ± S), and each side's disturbance phase ± S·π.
 """
 
 from __future__ import annotations
@@ -20,7 +24,15 @@ from typing import Any
 import numpy as np
 
 from hil_sim.disturbance import Disturbance
-from hil_sim.plant import Coefficients, coefficients, coupling, friction_rate, make_accel
+from hil_sim.plant import (
+    Coefficients,
+    SideFactors,
+    coefficients,
+    coupling,
+    friction_rate,
+    make_accel,
+    side_streams,
+)
 from umac_ctrl.mechanism import (
     N_JOINTS,
     NominalModel,
@@ -62,25 +74,32 @@ def _stack_field(left: Any, right: Any, runs: int) -> Any:
     return _pair(left, right, runs)
 
 
-def _stack_sides(first: SideParams, second: SideParams, runs: int) -> SideParams:
-    """One side's parameters for arrays of 2·runs: ``first``'s runs, then ``second``'s."""
-    return SideParams(**{f.name: _stack_field(getattr(first, f.name), getattr(second, f.name),
-                                              runs) for f in dataclasses.fields(first) if f.init})
+def _stack_sides(first: Any, second: Any, runs: int) -> Any:
+    """One side's parameters (``SideParams``, ``DriveTrain``) for arrays of 2·runs:
+    ``first``'s runs, then ``second``'s."""
+    return type(first)(**{f.name: _stack_field(getattr(first, f.name), getattr(second, f.name),
+                                               runs) for f in dataclasses.fields(first) if f.init})
+
+
+_PER_SIDE = ("left", "right", "left_drive", "right_drive")
 
 
 def stacked(c: Coefficients, runs: int) -> Coefficients:
-    """``c`` for arrays of 2R: ``left`` holds both sides' parameters, run arrays are doubled."""
+    """``c`` for arrays of 2R: ``left`` and ``left_drive`` hold both sides' parameters (as do
+    ``right`` and ``right_drive``), run arrays are doubled."""
     side = _stack_sides(c.left, c.right, runs)
+    drive = _stack_sides(c.left_drive, c.right_drive, runs)
     shared = {f.name: _stack_field(getattr(c, f.name), getattr(c, f.name), runs)
-              for f in dataclasses.fields(c) if f.name not in ("left", "right")}
-    return Coefficients(left=side, right=side, **shared)
+              for f in dataclasses.fields(c) if f.name not in _PER_SIDE}
+    return Coefficients(left=side, right=side, left_drive=drive, right_drive=drive, **shared)
 
 
 def stacked_rhs(both: Coefficients, t: float, x: Sequence, tau: Sequence, t_in: np.ndarray,
                 dist: Sequence, s: Sequence | None = None) -> list:
     """ẋ of R runs in the side-major layout (6 arrays of 2R; see ``BatchPlant``).
 
-    ``both`` = stacked(c); ``tau`` and ``dist`` are side-major too (3 arrays of 2R each);
+    ``both`` = stacked(c); ``tau`` (from ``BatchPlant.inputs``) and ``dist`` are side-major
+    too (3 arrays of 2R each);
     ``s`` is the side kernel's output at x if already known.
     """
     runs = len(x[0]) // 2
@@ -91,11 +110,13 @@ def stacked_rhs(both: Coefficients, t: float, x: Sequence, tau: Sequence, t_in: 
     th = (x[2] / p.ratio, x[5] / p.ratio)
     fx, fz, torque = coupling(both, point, [_swap(v, runs) for v in point], th,
                               [_swap(v, runs) for v in th])
-    return [*x[3:], *_accel(both, p, s, x[3:], tau, dist, fx, fz, torque, t, t_in, 0)]
+    return [*x[3:], *_accel(both, p, both.left_drive, s, x[3:], tau, dist, fx, fz, torque, t,
+                            t_in, 0)]
 
 
 class BatchPlant:
-    """R runs of the true plant with per-run load, friction and disturbance phases.
+    """R runs of the true plant with per-run load, friction and disturbance phases (and,
+    with ``asymmetry_spread``, per-run differences between the sides).
 
     Same interface as ``hil_sim.plant.Plant`` (``derivative_list``, ``observe``, ``stiffness``,
     the state layout methods) with arrays of runs in place of floats; step it with
@@ -118,10 +139,13 @@ class BatchPlant:
         *,
         load_spread: float = 0.4,
         friction_range: tuple[float, float] = (0.5, 2.0),
+        asymmetry_spread: float = 0.0,
         rows: slice | None = None,
     ) -> None:
         if runs < 1:
             raise ValueError("runs must be at least 1")
+        if not 0.0 <= asymmetry_spread < 1.0:
+            raise ValueError(f"asymmetry_spread must be in [0, 1), got {asymmetry_spread!r}")
         rows = slice(None) if rows is None else rows
         self.machine = machine
         self.runs = len(range(runs)[rows])
@@ -134,11 +158,20 @@ class BatchPlant:
         self.load_factor = self.rng.uniform(1.0 - load_spread, 1.0 + load_spread, runs)[rows]
         lo, hi = (math.log(f) for f in friction_range)
         self.friction_factor = np.exp(self.rng.uniform(lo, hi, runs))[rows]
+        streams = side_streams(self.seed)
+        asym = plant.asymmetry
+        phase: tuple[Any, Any] = asym.disturbance_phase
+        self.sides = SideFactors.from_config(asym)
+        if asymmetry_spread > 0.0:
+            phase, self.sides = _drawn_sides(self.sides, phase, asymmetry_spread, streams[2],
+                                             runs, rows)
         self.coeffs = coefficients(
-            machine, plant, load_factor=self.load_factor, friction_factor=self.friction_factor
+            machine, plant, load_factor=self.load_factor, friction_factor=self.friction_factor,
+            sides=self.sides,
         )
         self.disturbance = Disturbance(
-            plant.disturbance, self.kappa, self.rng, runs=runs
+            plant.disturbance, self.kappa, self.rng, runs=runs, side_phase=phase,
+            side_rngs=streams[:2] if asym.noise_streams == "per_side" else None,
         ).select(rows)
         self.t_in = np.full(2 * self.runs, math.inf)  # bath entry per side and run
         self._last_x: Sequence | None = None
@@ -194,8 +227,9 @@ class BatchPlant:
         return by_run(x[3:], self.runs)
 
     def inputs(self, tau: Any) -> list:
-        """τ of shape (R, 6) in the side-major layout of ``derivative_list``."""
-        return list(by_side(np.asarray(tau, dtype=float)))
+        """The forces the drives deliver for commanded τ of shape (R, 6) (the drive gain
+        applied), in the side-major layout of ``derivative_list``."""
+        return list(by_side(np.asarray(tau, dtype=float)) * self._both.left_drive.gain)
 
     def derivative_list(self, t: float, x: Sequence[np.ndarray], tau: Sequence) -> list:
         """ẋ as a list of 6 side-major arrays of 2R (``tau`` from :meth:`inputs`)."""
@@ -233,3 +267,22 @@ class BatchPlant:
     def stiffness(self) -> float:
         """The fastest friction decay rate of the stiffest run, 1/s."""
         return friction_rate(self.coeffs)
+
+
+def _drawn_sides(base: SideFactors, phase: tuple[Any, Any], spread: float,
+                 rng: np.random.Generator, runs: int, rows: slice
+                 ) -> tuple[tuple[np.ndarray, np.ndarray], SideFactors]:
+    """Per-run side phases (all ``runs``: the disturbance selects ``rows`` itself) and side
+    factors (of ``rows``) drawn ±``spread`` around ``base`` and ``phase``."""
+    u = spread * rng.uniform(-1.0, 1.0, (7, runs))
+    shift = base.load_share[0] - 1.0 + u[0][rows]
+    if not np.all(np.abs(shift) < 1.0):
+        raise ValueError("asymmetry_spread moves the whole car body onto one side in some runs; "
+                         "lower it or plant.asymmetry.com_offset")
+    (fl, fr), (gl, gr) = base.friction, base.gain
+    sides = SideFactors(
+        load_share=(1.0 + shift, 1.0 - shift),
+        friction=(fl * (1.0 + u[1][rows]), fr * (1.0 + u[2][rows])),
+        gain=(gl * (1.0 + u[3][rows]), gr * (1.0 + u[4][rows])),
+    )
+    return (phase[0] + math.pi * u[5], phase[1] + math.pi * u[6]), sides

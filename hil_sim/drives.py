@@ -4,7 +4,9 @@ Where the screw efficiency enters: ``machine.joints[i].output_scale`` is already
 (torque) at the joint for +100 % of Ixx69, i.e. net of the lead screw's efficiency
 (``plant.drives.screw_efficiency``) and the wheel reducer — 3000 N at a slider needs
 3000 N · 0.01 m / (2π · 0.9) ≈ 5.3 N·m of motor torque, inside the motor's 7.2 N·m peak.
-So the efficiency does not appear again on the force path here.
+So the efficiency does not appear again on the force path here. Nor does a side's drive gain
+mismatch (``plant.asymmetry.drive_gain``): the plant applies it to the force it is given, so
+that it acts in simulate's ideal model too.
 
 The encoders use ``machine.joints[i].counts_per_unit``, the same scale the host converts with
 (2^22 counts per motor turn: per 0.01 m of slider travel, per 2π/20 rad of wheel angle).

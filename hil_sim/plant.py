@@ -3,7 +3,9 @@
 State x = [q(6), q̇(6)] in joint units (m, rad), τ the joint forces/torques (N, N·m). On top of
 the rigid-body dynamics of ``umac_ctrl.mechanism`` (with the model error applied) come the
 left/right coupling spring-dampers, friction, the external disturbance and the bath; κ
-(``plant.uncertainty_scale``) multiplies friction, disturbance and bath.
+(``plant.uncertainty_scale``) multiplies friction, disturbance and bath. ``plant.asymmetry``
+makes the sides differ (car body off centre, mismatched friction and drive gains, disturbances
+out of phase); its defaults leave them identical, bit for bit the symmetric plant.
 
 The force model is written once (``make_accel``, ``coupling``) over plain arithmetic; ``make_rhs``
 composes it for floats here, and ``hil_sim.batch`` for arrays of runs.
@@ -30,20 +32,48 @@ from umac_ctrl.mechanism import (
 
 
 @dataclass(frozen=True, slots=True)
+class DriveTrain:
+    """One side's joint friction (κ applied) and drive gain; floats or arrays of runs.
+
+    ``gain`` is the force the side's drive trains deliver per unit of commanded force (an
+    amplifier gain mismatch); it applies to the input, so it acts in every mode of the plant.
+    """
+
+    fv_slider: float
+    fc_slider: float
+    fv_wheel: float
+    fc_wheel: float
+    gain: float
+
+
+@dataclass(frozen=True, slots=True)
+class SideFactors:
+    """Per-side factors of the true plant as (left, right) pairs of floats or run arrays."""
+
+    load_share: tuple[Any, Any]  # each side's share of the car body, 1 for a centred one
+    friction: tuple[Any, Any]
+    gain: tuple[Any, Any]
+
+    @classmethod
+    def from_config(cls, asym: Any) -> SideFactors:
+        """The factors of ``plant.asymmetry``: the lever rule for the centre-of-mass offset."""
+        shift = 2.0 * asym.com_offset / asym.rod_length
+        return cls((1.0 + shift, 1.0 - shift), tuple(asym.friction_scale), tuple(asym.drive_gain))
+
+
+@dataclass(frozen=True, slots=True)
 class Coefficients:
     """Everything the force model needs, κ already applied; fields are floats or run arrays."""
 
     left: SideParams
     right: SideParams
+    left_drive: DriveTrain
+    right_drive: DriveTrain
     k_lin: float
     c_lin: float
     k_rot: float
     c_rot: float
-    fv_slider: float
-    fc_slider: float
     vs_slider: float
-    fv_wheel: float
-    fc_wheel: float
     vs_wheel: float
     surface_z: float
     width: float
@@ -55,7 +85,9 @@ class Coefficients:
     rot_lin: float
 
 
-def true_side_params(machine: Any, plant: Any, load_factor: Any = 1.0) -> SideParams:
+def true_side_params(
+    machine: Any, plant: Any, load_factor: Any = 1.0, load_share: Any = 1.0
+) -> SideParams:
     """One side's true inertial parameters: the nominal ones with ``plant.model_error`` applied."""
     me = plant.model_error
     return SideParams.from_config(
@@ -65,29 +97,49 @@ def true_side_params(machine: Any, plant: Any, load_factor: Any = 1.0) -> SidePa
         link1=1.0 + me.link1,
         link2=1.0 + me.link2,
         inertia=1.0 + me.inertia,
+        load_share=load_share,
     )
 
 
 def coefficients(
-    machine: Any, plant: Any, *, load_factor: Any = 1.0, friction_factor: Any = 1.0
+    machine: Any,
+    plant: Any,
+    *,
+    load_factor: Any = 1.0,
+    friction_factor: Any = 1.0,
+    sides: SideFactors | None = None,
 ) -> Coefficients:
-    """The force-model coefficients of ``plant`` (factors are for Monte Carlo variation)."""
-    side = true_side_params(machine, plant, load_factor)
+    """The force-model coefficients of ``plant`` (factors are for Monte Carlo variation).
+
+    ``sides`` defaults to the factors of ``plant.asymmetry``.
+    """
+    sides = SideFactors.from_config(plant.asymmetry) if sides is None else sides
     k = float(plant.uncertainty_scale)
     fr, co, bath = plant.friction, plant.coupling, plant.bath
     kf = k * friction_factor
+
+    def drive(friction: Any, gain: Any) -> DriveTrain:
+        # Scaled after κ and the run's factor, so a scale of exactly 1 changes no bit.
+        return DriveTrain(
+            fv_slider=float(fr.slider_viscous) * kf * friction,
+            fc_slider=float(fr.slider_coulomb) * kf * friction,
+            fv_wheel=float(fr.wheel_viscous) * kf * friction,
+            fc_wheel=float(fr.wheel_coulomb) * kf * friction,
+            gain=gain,
+        )
+
+    left, right = (true_side_params(machine, plant, load_factor, share)
+                   for share in sides.load_share)
     return Coefficients(
-        left=side,
-        right=side,
+        left=left,
+        right=right,
+        left_drive=drive(sides.friction[0], sides.gain[0]),
+        right_drive=drive(sides.friction[1], sides.gain[1]),
         k_lin=float(co.k_lin),
         c_lin=float(co.c_lin),
         k_rot=float(co.k_rot),
         c_rot=float(co.c_rot),
-        fv_slider=float(fr.slider_viscous) * kf,
-        fc_slider=float(fr.slider_coulomb) * kf,
         vs_slider=float(fr.slider_vs),
-        fv_wheel=float(fr.wheel_viscous) * kf,
-        fc_wheel=float(fr.wheel_coulomb) * kf,
         vs_wheel=float(fr.wheel_vs),
         surface_z=float(bath.surface_z),
         width=float(bath.width),
@@ -101,14 +153,15 @@ def coefficients(
 
 
 def make_accel(sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callable) -> Callable:
-    """One side's q̈ as ``accel(c, p, s, dq, tau, dist, fx, fz, torque, t, t_in, k)``.
+    """One side's q̈ as ``accel(c, p, d, s, dq, tau, dist, fx, fz, torque, t, t_in, k)``.
 
-    ``s`` is the side's kernel output, ``k`` the index of its first joint in ``dq``, ``tau`` and
-    ``dist``; (fx, fz, torque) is what the connecting rod applies to this side. ``decay(u)`` is
-    e^(−u) for u ≥ 0 and 0 before, ``sigmoid`` the logistic function.
+    ``p`` and ``d`` are the side's parameters and drive train, ``s`` its kernel output, ``k``
+    the index of its first joint in ``dq``, ``tau`` and ``dist``; (fx, fz, torque) is what the
+    connecting rod applies to this side. ``decay(u)`` is e^(−u) for u ≥ 0 and 0 before,
+    ``sigmoid`` the logistic function.
     """
 
-    def accel(c, p, s, dq, tau, dist, fx, fz, torque, t, t_in, k):
+    def accel(c, p, d, s, dq, tau, dist, fx, fz, torque, t, t_in, k):
         (m11, m12, m13, m22, m23, m33, b1, b2, b3, _, z, vx, vz, a11, a12, a21, a22) = s
         r = p.ratio
         # The bath acts at P: buoyancy and entry slam push up, quadratic drag opposes Ṗ.
@@ -125,8 +178,8 @@ def make_accel(sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callabl
             - b1
             + a11 * fx
             + a21 * fz
-            - c.fv_slider * v1
-            - c.fc_slider * tanh(v1 / c.vs_slider)
+            - d.fv_slider * v1
+            - d.fc_slider * tanh(v1 / c.vs_slider)
         )
         f2 = (
             tau[k + 1]
@@ -134,16 +187,16 @@ def make_accel(sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callabl
             - b2
             + a12 * fx
             + a22 * fz
-            - c.fv_slider * v2
-            - c.fc_slider * tanh(v2 / c.vs_slider)
+            - d.fv_slider * v2
+            - d.fc_slider * tanh(v2 / c.vs_slider)
         )
         f3 = (
             tau[k + 2]
             + dist[k + 2]
             - b3
             + torque / r
-            - c.fv_wheel * vp
-            - c.fc_wheel * tanh(vp / c.vs_wheel)
+            - d.fv_wheel * vp
+            - d.fc_wheel * tanh(vp / c.vs_wheel)
         )
         return solve_sym3(m11, m12, m13, m22, m23, m33, f1, f2, f3)
 
@@ -164,11 +217,19 @@ def coupling(c: Coefficients, p: Sequence, p_other: Sequence, th: Sequence,
     return fx, fz, torque
 
 
+def rod_forces(c: Coefficients, q: Sequence, dq: Sequence, sl: Sequence, sr: Sequence) -> tuple:
+    """(fx, fz, torque) the connecting rod applies to the left side (the right gets the
+    negatives) at joint positions q, velocities q̇ and the two sides' kernel outputs."""
+    rl, rr = c.left.ratio, c.right.ratio
+    return coupling(c, sl[9:13], sr[9:13], (q[2] / rl, dq[2] / rl), (q[5] / rr, dq[5] / rr))
+
+
 def make_rhs(
     side: Callable, sqrt: Callable, tanh: Callable, sigmoid: Callable, decay: Callable
 ) -> Callable:
     """The plant's ẋ as ``rhs(c, t, x, tau, t_in, dist) -> list`` of 12 floats or arrays.
 
+    ``tau`` are the forces the drives deliver (``Plant.inputs``: the drive gain applied),
     ``t_in`` holds each side's bath entry time (inf before entry), ``dist`` the six disturbance
     forces; see :func:`make_accel` for the functions.
     """
@@ -178,11 +239,10 @@ def make_rhs(
         q, dq = x[:6], x[6:]
         sl = side(c.left, q[0], q[1], q[2], dq[0], dq[1], dq[2])
         sr = side(c.right, q[3], q[4], q[5], dq[3], dq[4], dq[5])
-        rl, rr = c.left.ratio, c.right.ratio
-        fx, fz, torque = coupling(c, sl[9:13], sr[9:13], (q[2] / rl, dq[2] / rl),
-                                  (q[5] / rr, dq[5] / rr))
-        al = accel(c, c.left, sl, dq, tau, dist, fx, fz, torque, t, t_in[0], 0)
-        ar = accel(c, c.right, sr, dq, tau, dist, -fx, -fz, -torque, t, t_in[1], 3)
+        fx, fz, torque = rod_forces(c, q, dq, sl, sr)
+        al = accel(c, c.left, c.left_drive, sl, dq, tau, dist, fx, fz, torque, t, t_in[0], 0)
+        ar = accel(c, c.right, c.right_drive, sr, dq, tau, dist, -fx, -fz, -torque, t, t_in[1],
+                   3)
         return [*dq, *al, *ar]
 
     return rhs
@@ -214,11 +274,21 @@ def friction_rate(c: Coefficients) -> float:
     (M ⪰ diag(m_joint, m_joint, J_φ)) that bounds λ. An explicit step h needs h·λ inside the
     method's stability region. Coefficients that are arrays give the stiffest run's rate.
     """
-    p = c.left
     return max(
-        float(np.max((c.fv_slider + c.fc_slider / c.vs_slider) / p.m_joint)),
-        float(np.max((c.fv_wheel + c.fc_wheel / c.vs_wheel) / p.wheel_inertia)),
+        max(float(np.max((d.fv_slider + d.fc_slider / c.vs_slider) / p.m_joint)),
+            float(np.max((d.fv_wheel + d.fc_wheel / c.vs_wheel) / p.wheel_inertia)))
+        for p, d in ((c.left, c.left_drive), (c.right, c.right_drive))
     )
+
+
+def side_streams(seed: int) -> list[np.random.Generator]:
+    """Generators derived from ``seed`` besides the plant's own: the left side's noise, the
+    right side's noise and the batch's per-run asymmetry draws, in that order.
+
+    They are children of the seed (numpy's SeedSequence spawning), so none of them moves a
+    draw of the plant's own generator or of each other.
+    """
+    return [np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(3)]
 
 
 def point_z(p: SideParams, q1: float, q2: float) -> float:
@@ -230,7 +300,8 @@ class Plant:
     """The true plant: ``derivative(t, x, tau)`` plus the bath-entry event it depends on.
 
     ``machine`` is cfg.machine, ``plant`` cfg.plant; ``seed`` (default ``plant.seed``) seeds the
-    one random generator every random draw comes from.
+    one random generator every random draw comes from (with ``plant.asymmetry.noise_streams:
+    per_side``, each side's noise comes from a generator of its own derived from that seed).
     """
 
     n_joints = N_JOINTS
@@ -242,7 +313,11 @@ class Plant:
         self.rng = np.random.default_rng(self.seed)
         self.kappa = float(plant.uncertainty_scale)
         self.coeffs = coefficients(machine, plant)
-        self.disturbance = Disturbance(plant.disturbance, self.kappa, self.rng)
+        asym = plant.asymmetry
+        self.disturbance = Disturbance(
+            plant.disturbance, self.kappa, self.rng, side_phase=asym.disturbance_phase,
+            side_rngs=side_streams(self.seed)[:2] if asym.noise_streams == "per_side" else None,
+        )
         self.t_in = [math.inf, math.inf]
 
     def reset(self) -> None:
@@ -266,16 +341,26 @@ class Plant:
         return np.array(x[N_JOINTS:])
 
     def inputs(self, tau: Sequence[float]) -> list[float]:
-        """τ as the floats ``derivative_list`` takes."""
-        return [float(v) for v in tau]
+        """The forces the drives deliver for commanded τ (the drive gain applied), as the
+        floats ``derivative_list`` takes."""
+        gl, gr = self.coeffs.left_drive.gain, self.coeffs.right_drive.gain
+        return [float(v) * g for v, g in zip(tau, (gl, gl, gl, gr, gr, gr), strict=True)]
 
     def derivative_list(self, t: float, x: Sequence[float], tau: Sequence[float]) -> list[float]:
         """ẋ as a list of 12 floats (the fast path the integrators use)."""
         return _rhs(self.coeffs, t, x, tau, self.t_in, self.disturbance.values(t))
 
     def derivative(self, t: float, x: Sequence[float], tau: Sequence[float]) -> np.ndarray:
-        """ẋ = [q̇, q̈], shape (12,)."""
-        return np.array(self.derivative_list(t, list(x), list(tau)))
+        """ẋ = [q̇, q̈] for commanded joint forces τ, shape (12,)."""
+        return np.array(self.derivative_list(t, list(x), self.inputs(tau)))
+
+    def rod_load(self, x: Sequence[float]) -> tuple[float, float]:
+        """What the connecting rod carries in state x: |(fx, fz)| (N) and |torque| (N·m)."""
+        c, q, dq = self.coeffs, x[:N_JOINTS], x[N_JOINTS:]
+        sl = side_terms(c.left, q[0], q[1], q[2], dq[0], dq[1], dq[2])
+        sr = side_terms(c.right, q[3], q[4], q[5], dq[3], dq[4], dq[5])
+        fx, fz, torque = rod_forces(c, q, dq, sl, sr)
+        return math.hypot(fx, fz), abs(torque)
 
     def observe(
         self, t0: float, x0: Sequence[float], t1: float, x1: Sequence[float]

@@ -3,7 +3,8 @@
 One side has joints q = [q1, q2, φ]: two sliders on vertical lead screws at x = 0 and
 x = spacing, q measured downward (m), and the turning wheel φ (rad) with body angle
 θ = φ / wheel_ratio. Links 1 and 2 meet at P, the lower intersection of their circles.
-The machine has two identical sides; joint order is [left q1, q2, φ, right q1, q2, φ].
+The nominal machine has two identical sides (the true plant may not: hil_sim.plant); joint
+order is [left q1, q2, φ, right q1, q2, φ].
 
 The dynamics kernel is written once with plain arithmetic and is instantiated twice: with
 ``math`` functions for scalar floats (the nominal model and the emulated plant, where plain
@@ -169,9 +170,14 @@ class SideParams:
         link1: Any = 1.0,
         link2: Any = 1.0,
         inertia: Any = 1.0,
+        load_share: Any = 1.0,
     ) -> SideParams:
-        """Parameters from ``machine.geometry`` / ``machine.masses``, with optional mass factors."""
-        m_load = masses.load * load
+        """Parameters from ``machine.geometry`` / ``machine.masses``, with optional mass factors.
+
+        ``load_share`` scales this side's half of the car body, its mass and its inertia alike
+        (a car body whose centre of mass is off the middle of the rod).
+        """
+        m_load = masses.load * load * load_share
         return cls(
             link1=geometry.link1,
             link2=geometry.link2,
@@ -184,7 +190,7 @@ class SideParams:
             m_point=masses.carrier + m_load,
             m_load=m_load,
             load_com=masses.load_com,
-            load_inertia=masses.load_inertia * inertia,
+            load_inertia=masses.load_inertia * inertia * load_share,
             wheel_inertia=masses.wheel_inertia * inertia,
             gravity=masses.gravity,
         )

@@ -55,6 +55,7 @@ class RunResult:
     diverged: bool = False
     reason: str | None = None
     saturation: np.ndarray = field(default_factory=lambda: np.zeros(0))  # fraction |u| > limit
+    rod_peak: tuple[float, float] | None = None  # largest |force| N, |torque| N·m in the rod
 
 
 def _steps(duration: float, dt: float) -> int:
@@ -92,12 +93,15 @@ def simulate_run(
     hardware_model: bool = False,
     substeps: int = 1,
     method: str = PLANT_METHOD,
+    rod_load: bool = False,
     progress: Progress | None = None,
 ) -> RunResult:
     """Run ``controller`` (default cfg.controller.name) on the plant of ``cfg``.
 
     ``substeps`` integrates the ideal-model plant at dt / substeps (for step-halving checks);
-    the hardware model always integrates once per servo tick.
+    the hardware model always integrates once per servo tick. ``rod_load`` records the peak
+    force and torque in the connecting rod, sampled at the control instants (it costs one
+    more evaluation of the side kernels per instant).
     """
     name = controller or cfg.controller.name
     traj = trajectory_from_config(cfg)
@@ -117,6 +121,7 @@ def simulate_run(
     )
     qd, dqd, ddqd = np.empty(n), np.empty(n), np.empty(n)
     read = _HardwareLoop(cfg, sim) if hardware_model else None
+    rod = [0.0, 0.0] if rod_load else None
     reason = None
     k = 0
     try:
@@ -134,6 +139,8 @@ def simulate_run(
                     f"|e| beyond {DIVERGENCE_FACTOR:g}× the following-error limit at t = {t:.3f} s"
                 )
                 break
+            if rod is not None:
+                rod[:] = map(max, rod, plant.rod_load(sim.x))
             u = ctrl.step(t, q, dq, qd, dqd, ddqd)
             u_log[k] = u
             if read is None:
@@ -158,6 +165,7 @@ def simulate_run(
         diverged=reason is not None,
         reason=reason,
         saturation=np.mean(np.abs(u_kept) > scale, axis=0) if kept else np.zeros(n),
+        rod_peak=None if rod is None else (rod[0], rod[1]),
     )
     if progress is not None:
         progress(1.0)
@@ -224,10 +232,12 @@ def simulate_batch(
     runs: int,
     duration: float | None = None,
     seed: int | None = None,
+    asymmetry_spread: float = 0.0,
     progress: Progress | None = None,
     workers: int | None = None,
 ) -> BatchResult:
-    """``runs`` variations of the plant (load ±40 %, friction ×0.5–2, disturbance phases).
+    """``runs`` variations of the plant (load ±40 %, friction ×0.5–2, disturbance phases;
+    with ``asymmetry_spread`` also differences between the sides, ``hil_sim.batch``).
 
     The parts of :func:`study_parts` run on up to ``workers`` processes (default: one per
     core); this process takes the first part and reports its progress.
@@ -237,16 +247,18 @@ def simulate_batch(
     workers = min(len(parts), os.cpu_count() or 1) if workers is None else max(1, workers)
     if workers == 1:
         results = [
-            _simulate_part(cfg, name, runs, part, duration, seed,
+            _simulate_part(cfg, name, runs, part, duration, seed, asymmetry_spread,
                            None if progress is None else _scaled(progress, i, len(parts)))
             for i, part in enumerate(parts)
         ]
     else:
         context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
         with ProcessPoolExecutor(max_workers=workers - 1, mp_context=context) as pool:
-            rest = [pool.submit(_simulate_part, cfg, name, runs, part, duration, seed, None)
+            rest = [pool.submit(_simulate_part, cfg, name, runs, part, duration, seed,
+                                asymmetry_spread, None)
                     for part in parts[1:]]
-            results = [_simulate_part(cfg, name, runs, parts[0], duration, seed, progress)]
+            results = [_simulate_part(cfg, name, runs, parts[0], duration, seed,
+                                      asymmetry_spread, progress)]
             results += [future.result() for future in rest]
     rmse = np.concatenate([r[0] for r in results])
     alive = np.concatenate([r[1] for r in results])
@@ -259,12 +271,14 @@ def _scaled(progress: Progress, index: int, count: int) -> Progress:
 
 
 def _simulate_part(cfg: Any, name: str, runs: int, rows: slice, duration: float | None,
-                   seed: int | None, progress: Progress | None) -> tuple[np.ndarray, np.ndarray]:
+                   seed: int | None, asymmetry_spread: float,
+                   progress: Progress | None) -> tuple[np.ndarray, np.ndarray]:
     """RMSE (r, n) and which runs stayed alive (r,) for runs ``rows`` of the study."""
     traj = trajectory_from_config(cfg)
     duration = traj.duration if duration is None else duration
     dt, q0, dq0, gains = _setup(cfg, name, traj)
-    plant = BatchPlant(cfg.machine, cfg.plant, runs, seed, rows=rows)
+    plant = BatchPlant(cfg.machine, cfg.plant, runs, seed, asymmetry_spread=asymmetry_spread,
+                       rows=rows)
     model = plant.nominal_model()
     ctrl = BatchController(make_controller(name, cfg.n_joints, model, dt, **gains), plant.runs,
                            model)

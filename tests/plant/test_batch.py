@@ -1,5 +1,8 @@
 """The batched plant runs the single-run equations on arrays of runs."""
 
+import dataclasses
+import math
+
 import numpy as np
 import pytest
 
@@ -13,7 +16,9 @@ def top(cfg):
     return list(inverse_kinematics(0.0725, -0.70, 0.0, cfg.machine.geometry)) * 2
 
 
-def test_batch_equals_single_runs_with_the_same_coefficients(cfg):
+@pytest.mark.parametrize("config", ["cfg", "asym_cfg"])
+def test_batch_equals_single_runs_with_the_same_coefficients(request, config):
+    cfg = request.getfixturevalue(config)
     single = Plant(cfg.machine, cfg.plant)
     batch = BatchPlant(cfg.machine, cfg.plant, runs=3)
     batch.coeffs, batch.disturbance = single.coeffs, single.disturbance  # no variation
@@ -118,3 +123,91 @@ def test_new_coefficients_void_the_shared_kernel(cfg):
     batch.model_terms(sim.x, params)  # restacked with the new ones, same params object
     for got, w in zip(batch.derivative_list(0.0, sim.x, tau), want, strict=True):
         np.testing.assert_array_equal(got, w)
+
+
+def run_of(c, i):
+    """Run i of coefficients whose fields are floats or arrays of runs, as floats."""
+    def pick(obj):
+        values = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}
+        return type(obj)(**{k: float(v[i]) if isinstance(v, np.ndarray) else v
+                            for k, v in values.items()})
+    sides = {k: pick(getattr(c, k)) for k in ("left", "right", "left_drive", "right_drive")}
+    return dataclasses.replace(pick(dataclasses.replace(c, **sides)), **sides)
+
+
+class RunDisturbance:
+    """Run i of a batch's disturbance, as floats (the single plant's interface)."""
+
+    def __init__(self, batch, i):
+        self.batch, self.i = batch, i
+
+    def values(self, t):
+        return [float(np.broadcast_to(v, (self.batch.runs,))[self.i])
+                for v in self.batch.disturbance.values(t)]
+
+
+def test_a_run_with_drawn_sides_is_the_single_plant_with_those_sides(asym_cfg):
+    cfg = asym_cfg
+    batch = BatchPlant(cfg.machine, cfg.plant, runs=5, seed=4, asymmetry_spread=0.2)
+    q0 = np.array(top(cfg))
+    dq0 = np.array([0.01, -0.02, 0.3, 0.0, 0.02, -0.1])
+    tau = np.array([-380.0, -90.0, 0.5, -350.0, -110.0, -0.5])
+    b = PlantSim(batch, q0, dq0)
+    singles = []
+    for i in (0, 3):
+        single = Plant(cfg.machine, cfg.plant)
+        single.coeffs, single.disturbance = run_of(batch.coeffs, i), RunDisturbance(batch, i)
+        singles.append((i, PlantSim(single, q0, dq0)))
+    for _ in range(100):
+        b.step(1e-3, np.tile(tau, (5, 1)))
+        for _, s in singles:
+            s.step(1e-3, tau)
+    for i, s in singles:
+        np.testing.assert_allclose(b.q[i], s.q, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(b.dq[i], s.dq, rtol=0, atol=1e-11)
+    assert not np.allclose(b.q[0], b.q[3], rtol=0, atol=1e-9)  # the runs' sides differ
+
+
+def test_asymmetry_spread_draws_sides_per_run_and_leaves_the_other_draws(asym_cfg):
+    cfg, runs = asym_cfg, 400
+    plain = BatchPlant(cfg.machine, cfg.plant, runs=runs, seed=3)
+    drawn = BatchPlant(cfg.machine, cfg.plant, runs=runs, seed=3, asymmetry_spread=0.1)
+    again = BatchPlant(cfg.machine, cfg.plant, runs=runs, seed=3, asymmetry_spread=0.1)
+    np.testing.assert_array_equal(plain.load_factor, drawn.load_factor)
+    np.testing.assert_array_equal(plain.friction_factor, drawn.friction_factor)
+    for got, want in zip(drawn.sides.friction + drawn.sides.gain,
+                         again.sides.friction + again.sides.gain, strict=True):
+        np.testing.assert_array_equal(got, want)
+    asym = cfg.plant.asymmetry
+    share, other = drawn.sides.load_share
+    (fl, fr), (gl, gr) = drawn.sides.friction, drawn.sides.gain
+    np.testing.assert_allclose(share + other, 2.0, rtol=0, atol=1e-15)
+    base = 1.0 + 2.0 * asym.com_offset / asym.rod_length
+    assert base - 0.1 <= share.min() < base - 0.09 and base + 0.09 < share.max() <= base + 0.1
+    for got, centre in ((fl, asym.friction_scale[0]), (fr, asym.friction_scale[1]),
+                        (gl, asym.drive_gain[0]), (gr, asym.drive_gain[1])):
+        assert 0.9 * centre <= got.min() < 0.91 * centre
+        assert 1.09 * centre < got.max() <= 1.1 * centre
+    assert len({float(v) for v in fl}) == runs  # drawn per run and side
+    assert not np.array_equal(fl / asym.friction_scale[0], fr / asym.friction_scale[1])
+    left, right = (np.array(v) for v in (drawn.disturbance.values(1.0)[0],
+                                          drawn.disturbance.values(1.0)[3]))
+    assert not np.allclose(left, right)
+    part = BatchPlant(cfg.machine, cfg.plant, runs=runs, seed=3, asymmetry_spread=0.1,
+                      rows=slice(10, 20))
+    np.testing.assert_array_equal(part.sides.gain[1], drawn.sides.gain[1][10:20])
+    np.testing.assert_array_equal(np.array(part.disturbance.values(0.7)[3]),
+                                  np.array(drawn.disturbance.values(0.7)[3])[10:20])
+
+
+@pytest.mark.parametrize("spread", [-0.1, 1.0, math.nan])
+def test_asymmetry_spread_is_checked(cfg, spread):
+    with pytest.raises(ValueError, match="asymmetry_spread"):
+        BatchPlant(cfg.machine, cfg.plant, runs=2, asymmetry_spread=spread)
+
+
+def test_a_spread_that_moves_the_car_body_onto_one_side_is_refused(asym_cfg):
+    heavy = dataclasses.replace(asym_cfg.plant, asymmetry=dataclasses.replace(
+        asym_cfg.plant.asymmetry, com_offset=0.95))
+    with pytest.raises(ValueError, match="one side"):
+        BatchPlant(asym_cfg.machine, heavy, runs=64, asymmetry_spread=0.1)

@@ -53,12 +53,15 @@ def test_study_parts_depend_on_the_run_count_only():
     assert all(a.stop == b.start for a, b in itertools.pairwise(parts))
 
 
-def test_batch_gives_the_same_numbers_in_one_process_or_two(cfg):
+@pytest.mark.parametrize("spread", [0.0, 0.1])
+def test_batch_gives_the_same_numbers_in_one_process_or_two(cfg, spread):
     from umac_ctrl.simulation import MAX_PART
 
     runs = MAX_PART + 3  # two parts
-    one = simulate_batch(cfg, "iftstsmc", runs=runs, duration=0.1, seed=5, workers=1)
-    two = simulate_batch(cfg, "iftstsmc", runs=runs, duration=0.1, seed=5, workers=2)
+    one = simulate_batch(cfg, "iftstsmc", runs=runs, duration=0.1, seed=5, workers=1,
+                         asymmetry_spread=spread)
+    two = simulate_batch(cfg, "iftstsmc", runs=runs, duration=0.1, seed=5, workers=2,
+                         asymmetry_spread=spread)
     np.testing.assert_array_equal(one.rmse, two.rmse)
     np.testing.assert_array_equal(one.diverged, two.diverged)
 
@@ -106,3 +109,10 @@ def test_a_batch_whose_runs_all_diverge_reports_them_without_a_table_of_numbers(
     tight = override(cfg, "safety.following_error_limit", [1e-7] * 6)  # 100x: 10 um
     res = simulate_batch(tight, "pd", runs=3, duration=0.2)
     assert res.diverged.all() and np.isnan(res.rmse).all()
+
+
+def test_a_single_run_records_the_rod_load_only_when_asked(cfg):
+    plain = simulate_run(cfg, "pd", duration=0.1)
+    measured = simulate_run(cfg, "pd", duration=0.1, rod_load=True)
+    assert plain.rod_peak is None and measured.rod_peak == (0.0, 0.0)  # identical sides
+    np.testing.assert_array_equal(plain.e, measured.e)  # measuring changes nothing

@@ -3,11 +3,14 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from umac_ctrl.cli import main
 from umac_ctrl.config import override
+
+ASYMMETRIC = Path(__file__).resolve().parents[2] / "config" / "asymmetric.yaml"
 
 
 def run_cli(capsys, *argv):
@@ -36,6 +39,11 @@ def config_file(tmp_path, cfg, **overrides):
         (["--runs", "2", "--hardware-model"], "--hardware-model"),
         (["--compare", "--controller", "pd"], "exclude"),
         (["--config", "/nonexistent/x.yaml"], "x.yaml"),
+        (["--asymmetry-spread", "0.1"], "--asymmetry-spread needs --runs"),
+        (["--runs", "2", "--asymmetry-spread", "1"], "--asymmetry-spread: expected a value < 1"),
+        (["--runs", "2", "--asymmetry-spread", "-0.1"], "--asymmetry-spread: expected a finite"),
+        (["--runs", "2", "--asymmetry-spread", "0.95", "--config", str(ASYMMETRIC)],
+         "whole car body on one side"),
     ],
 )
 def test_bad_usage_is_one_line_exit_2(capsys, argv, words):
@@ -96,6 +104,8 @@ def test_compare_prints_table_one_layout(capsys):
         "MASSE (m | rad)",
         "RMSE: change vs ftsmc (%)",
         "RMSE: change vs ftstsmc (%)",
+        "convergence time (s)",
+        "peak load in the connecting rod",
     ):
         assert title in out
     rows = [line.split()[0] for line in out.split("RMSE (m | rad)")[1].splitlines()[2:7]]
@@ -134,3 +144,32 @@ def test_console_script_piped_has_no_progress_bar():
     )
     assert proc.returncode == 0 and proc.stderr == ""
     assert json.loads(proc.stdout)["controller"] == "iftstsmc"
+
+
+def rmse_pairs(result):
+    rmse = [j["rmse"] for j in result["joints"]]
+    return list(zip(rmse[:3], rmse[3:], strict=True))
+
+
+def test_the_asymmetric_plant_sets_the_sides_apart_and_loads_the_rod(capsys):
+    code, out, _ = run_cli(capsys, "--compare", "--duration", "0.5", "--json")
+    reference = json.loads(out)
+    code2, out, _ = run_cli(capsys, "--compare", "--duration", "0.5", "--json",
+                            "--config", str(ASYMMETRIC))
+    asymmetric = json.loads(out)
+    assert code == code2 == 0
+    for ref, asym in zip(reference["results"], asymmetric["results"], strict=True):
+        assert all(left == right for left, right in rmse_pairs(ref)), ref["controller"]
+        assert ref["rod_peak"] == {"force": 0.0, "torque": 0.0}
+        assert all(left != right for left, right in rmse_pairs(asym)), asym["controller"]
+        assert asym["rod_peak"]["force"] > 0.1 and asym["rod_peak"]["torque"] > 0.0
+
+
+def test_monte_carlo_asymmetry_spread_is_seeded_and_recorded(capsys):
+    argv = ["--runs", "3", "--duration", "0.2", "--json", "--config", str(ASYMMETRIC)]
+    spread = [run_cli(capsys, *argv, "--asymmetry-spread", "0.2") for _ in range(2)]
+    fixed = run_cli(capsys, *argv)
+    assert spread[0] == spread[1] and spread[0][0] == 0 == fixed[0]
+    doc, plain = json.loads(spread[0][1]), json.loads(fixed[1])
+    assert doc["asymmetry_spread"] == 0.2 and plain["asymmetry_spread"] == 0.0
+    assert doc["joints"] != plain["joints"]

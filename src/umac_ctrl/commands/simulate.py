@@ -1,9 +1,11 @@
 """``umac-ctrl simulate``: controller + emulated plant in-process, as fast as possible.
 
 One run prints the per-joint metrics; ``--compare`` runs every controller and prints the
-paper's Table I layout (RMSE and both MASSE per joint, percent change vs FTSMC and FTSTSMC);
-``--runs N`` is a Monte Carlo study (median and p95 of RMSE per joint). ``--json`` prints one
-JSON object instead; the same seed gives the same bytes. Exit 1 when a run diverged.
+paper's Table I layout (RMSE, both MASSE and convergence time per joint, percent change vs
+FTSMC and FTSTSMC); single runs also report the peak load in the connecting rod. ``--runs N``
+is a Monte Carlo study (median and p95 of RMSE per joint), ``--asymmetry-spread S`` draws the
+two sides' differences per run too. ``--json`` prints one JSON object instead; the same seed
+gives the same bytes. Exit 1 when a run diverged.
 """
 
 from __future__ import annotations
@@ -57,6 +59,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--runs", metavar="N", help="Monte Carlo: N plant variations (load ±40 %%, friction ×0.5–2)"
     )
+    parser.add_argument(
+        "--asymmetry-spread",
+        metavar="S",
+        help="with --runs: per run and side, car-body share, friction and drive gain ×(1 ± S) "
+        "and disturbance phase ± S·π around plant.asymmetry, seeded; 0 <= S < 1 (default 0)",
+    )
 
 
 def _number(
@@ -81,7 +89,12 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         "seed": _number("--seed", args.seed, integer=True),
         "duration": _number("--duration", args.duration, strict=True),
         "runs": _number("--runs", args.runs, integer=True, low=1),
+        "spread": _number("--asymmetry-spread", args.asymmetry_spread),
     }
+    if opts["spread"] is not None and opts["runs"] is None:
+        raise UsageError("--asymmetry-spread needs --runs (it varies the sides per run)")
+    if opts["spread"] is not None and not opts["spread"] < 1.0:
+        raise UsageError(f"--asymmetry-spread: expected a value < 1, got {args.asymmetry_spread}")
     if args.controller is not None and args.controller not in CONTROLLERS:
         raise UsageError(
             f"--controller: unknown {args.controller!r}, expected one of {', '.join(CONTROLLERS)}"
@@ -117,6 +130,11 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config if args.config else default_config_path())
     if opts["kappa"] is not None:
         cfg = override(cfg, "plant.uncertainty_scale", opts["kappa"])
+    spread = opts["spread"] or 0.0
+    asym = cfg.plant.asymmetry
+    if spread + 2.0 * abs(asym.com_offset) / asym.rod_length >= 1.0:
+        raise UsageError(f"--asymmetry-spread: {spread:g} with plant.asymmetry.com_offset "
+                         f"{asym.com_offset:g} m would put the whole car body on one side")
     # Imported here: the plant and the controllers are this command's heavy part.
     from umac_ctrl.simulation import simulate_batch, simulate_run
     from umac_ctrl.trajectory import trajectory_from_config
@@ -129,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
         "duration": opts["duration"] or trajectory_from_config(cfg).duration,
         "hardware_model": args.hardware_model,
     }
+    if opts["runs"] is not None:
+        head["asymmetry_spread"] = spread
     results = []
     for name in names:
         bar = _ProgressBar(name)
@@ -139,12 +159,14 @@ def run(args: argparse.Namespace) -> int:
                 duration=opts["duration"],
                 seed=seed,
                 hardware_model=args.hardware_model,
+                rod_load=True,
                 progress=bar,
             )
             results.append(_single_json(cfg, res))
         else:
             res = simulate_batch(
-                cfg, name, runs=opts["runs"], duration=opts["duration"], seed=seed, progress=bar
+                cfg, name, runs=opts["runs"], duration=opts["duration"], seed=seed,
+                asymmetry_spread=spread, progress=bar,
             )
             results.append(_batch_json(cfg, res))
     diverged = any(r["diverged"] for r in results)
@@ -171,6 +193,8 @@ def _single_json(cfg: Any, res: Any) -> dict[str, Any]:
         "diverged": res.diverged,
         "reason": res.reason,
         "saturation": dict(zip(names, res.saturation.tolist(), strict=True)),
+        "rod_peak": None if res.rod_peak is None else dict(
+            zip(("force", "torque"), res.rod_peak, strict=True)),
     }
 
 
@@ -221,6 +245,8 @@ def _text(out: dict[str, Any]) -> str:
     lines = [
         f"κ = {out['uncertainty_scale']:g}, seed {out['seed']}"
         + (", hardware model" if out["hardware_model"] else "")
+        + (f", asymmetry spread {out['asymmetry_spread']:g}" if out.get("asymmetry_spread")
+           else "")
     ]
     results = out["results"] if out.get("compare") else [out]
     for r in results:
@@ -263,13 +289,18 @@ def _text(out: dict[str, Any]) -> str:
             [(r["controller"], [j[key] for j in r["joints"]]) for r in good],
             ".3e",
         )
+    block(
+        "convergence time (s)",
+        [(r["controller"], [j["convergence_time"] for j in r["joints"]]) for r in good],
+        ".3f",
+    )
+    peaks = [(r["controller"], r["rod_peak"]) for r in good if r.get("rod_peak")]
+    if peaks:
+        lines.extend(["", "peak load in the connecting rod (at the control instants)"])
+        lines.extend(f"{name:12}{p['force']:>12.4g} N{p['torque']:>12.4g} N·m"
+                     for name, p in peaks)
     if len(good) == 1:
         r = good[0]
-        block(
-            "convergence time (s)",
-            [(r["controller"], [j["convergence_time"] for j in r["joints"]])],
-            ".3f",
-        )
         block(
             "saturated cycles (%)",
             [(r["controller"], [100 * v for v in r["saturation"].values()])],
