@@ -14,6 +14,7 @@ The encoders use ``machine.joints[i].counts_per_unit``, the same scale the host 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,14 +28,25 @@ class Amplifiers:
         self.output_scale = np.array([float(j.output_scale) for j in machine.joints])
         # A signed DAC of `bits` bits spans ±(2^(bits−1) − 1) codes for ±100 %.
         self.codes = float(2 ** (int(plant.drives.dac_bits) - 1) - 1)
+        self._codes_per_pct = self.codes / 100.0
+        self._force_per_code = (self.output_scale / self.codes).tolist()
+
+    def forces(self, pct: Sequence[float]) -> list[float]:
+        """Joint forces for outputs ``pct``: saturated at ±100 %, quantised to DAC codes
+        (rounded half to even, the sign of zero kept). Plain floats: at six values a loop
+        costs less than numpy's calls, and the servo tick runs this 2258 times a second."""
+        k, copysign = self._codes_per_pct, math.copysign
+        out = []
+        for p, per_code in zip(pct, self._force_per_code, strict=True):
+            if not math.isfinite(p):
+                raise ValueError(f"non-finite amplifier command: {list(map(float, pct))}")
+            v = max(-100.0, min(100.0, float(p))) * k
+            out.append(copysign(round(v), v) * per_code)
+        return out
 
     def tau_from_percent(self, pct: Sequence[float]) -> np.ndarray:
-        """Joint forces for outputs ``pct``: saturated at ±100 %, quantised to DAC codes."""
-        p = np.asarray(pct, dtype=float)
-        if not np.all(np.isfinite(p)):
-            raise ValueError(f"non-finite amplifier command: {p.tolist()}")
-        code = np.rint(np.clip(p, -100.0, 100.0) * (self.codes / 100.0))
-        return code * (self.output_scale / self.codes)
+        """``forces`` as an array."""
+        return np.array(self.forces(pct))
 
 
 class Encoders:

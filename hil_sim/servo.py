@@ -129,9 +129,6 @@ class WiredPlant:
         self.sim = PlantSim(self.plant, q0, dq0, method=PLANT_METHOD)
         self.amps = Amplifiers(machine, plant_cfg)
         self.encoders = Encoders(machine, plant_cfg)
-        # Amplifiers.tau_from_percent on floats (numpy costs more than the sum on six values).
-        self._codes_per_pct = self.amps.codes / 100.0
-        self._force_per_code = (self.amps.output_scale / self.amps.codes).tolist()
         self.motors = [int(j.motor) for j in machine.joints]
         self.h = 1.0 / float(plant_cfg.servo_hz)
         self.external = [0.0] * len(self.motors)  # pushed joint forces (N, N·m)
@@ -160,19 +157,8 @@ class WiredPlant:
         else:
             self._integrate(outputs_pct)
 
-    def forces(self, outputs_pct: Sequence[float]) -> list[float]:
-        """Joint forces for outputs ``pct``, bit for bit ``Amplifiers.tau_from_percent``."""
-        k, copysign = self._codes_per_pct, math.copysign
-        out = []
-        for p, scale in zip(outputs_pct, self._force_per_code, strict=True):
-            if not math.isfinite(p):
-                raise ValueError(f"non-finite amplifier command: {list(outputs_pct)}")
-            v = max(-100.0, min(100.0, p)) * k
-            out.append(copysign(round(v), v) * scale)  # np.rint: half to even, sign kept
-        return out
-
     def _integrate(self, outputs_pct: Sequence[float]) -> None:
-        tau = self.forces(outputs_pct)
+        tau = self.amps.forces(outputs_pct)
         self.sim.step(self.h, [t + f for t, f in zip(tau, self.external, strict=True)])
         x, n = self.sim.x, len(self.motors)
         for i, held in enumerate(self.brake_at):

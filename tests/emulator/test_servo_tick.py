@@ -67,7 +67,7 @@ def wired(cfg):
 
 @given(st.lists(_PCT, min_size=6, max_size=6))
 def test_forces_are_the_amplifiers_own(wired, pct):
-    got = wired.forces(pct)
+    got = wired.amps.forces(pct)
     want = wired.amps.tau_from_percent(pct).tolist()
     assert got == want and np.signbit(got).tolist() == np.signbit(want).tolist()
 
@@ -77,5 +77,5 @@ def test_forces_refuse_what_the_amplifiers_refuse(wired):
         with pytest.raises(ValueError, match="non-finite"):
             wired.amps.tau_from_percent([0.0] * 5 + [bad])
         with pytest.raises(ValueError, match="non-finite"):
-            wired.forces([0.0] * 5 + [bad])
+            wired.amps.forces([0.0] * 5 + [bad])
 
