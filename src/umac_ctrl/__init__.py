@@ -1,3 +1,3 @@
 """umac_ctrl: real-time IFTSTSMC controller service for a Turbo PMAC2 / UMAC conveyor."""
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"

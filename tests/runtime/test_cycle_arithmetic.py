@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from allocations import retained_bytes
 
 from umac_ctrl.control import IdentityModel, make_controller
 from umac_ctrl.logs.sample import SampleLayout
-from umac_ctrl.runtime.cycle import ControlCycle
+from umac_ctrl.runtime.cycle import REFERENCE_TABLE_MAX_BYTES, ControlCycle
 from umac_ctrl.runtime.supervisor import AbortCause, Supervisor
 
 N = 3
@@ -33,8 +34,9 @@ class Hold:
         ddq_d.fill(0.0)
 
 
-def make(kp=100.0, kd=20.0, ref=(0.2, 0.3, 1.0)) -> ControlCycle:
-    ctrl = make_controller("pd", N, IdentityModel(N), 1e-3, kp=kp, kd=kd)
+def make(kp=100.0, kd=20.0, ref=(0.2, 0.3, 1.0), law="pd") -> ControlCycle:
+    gains = {"kp": kp, "kd": kd} if law == "pd" else {}
+    ctrl = make_controller(law, N, IdentityModel(N), 1e-3, **gains)
     sup = Supervisor(["a", "b", "c"], np.array([0.0, 0.0, -5.0]), np.array([1.0, 1.0, 5.0]),
                      np.array([0.05, 0.05, 0.5]), 3, 10)
     return ControlCycle(ctrl, Hold(ref), sup, CPU, SCALE, SERVO_HZ)
@@ -43,7 +45,7 @@ def make(kp=100.0, kd=20.0, ref=(0.2, 0.3, 1.0)) -> ControlCycle:
 def test_counts_become_joint_units():
     c = make()
     c.measure(np.array([200.0, 600.0, 500.0]), np.array([1.0, -2.0, 0.25]))
-    assert c.q.tolist() == [0.2, 0.3, 1.0]
+    assert c.q == [0.2, 0.3, 1.0]
     # counts/servo cycle × servo_hz / counts_per_unit
     np.testing.assert_allclose(c.dq, [2.0, -2.0, 1.0], rtol=1e-15)
 
@@ -75,7 +77,7 @@ def test_state_abort_leaves_outputs_alone():
     c.reference(0.0)
     abort = c.control(0.0)
     assert abort.cause is AbortCause.NON_FINITE_STATE
-    assert c.pct.tolist() == [5.0, 6.0, 7.0]
+    assert c.pct == [5.0, 6.0, 7.0]
 
 
 def test_row_holds_the_cycle():
@@ -86,14 +88,15 @@ def test_row_holds_the_cycle():
     c.reference(0.0)
     c.control(0.0)
     c.fill_row(row, layout)
-    assert row[layout.q].tolist() == c.q.tolist()
-    assert row[layout.e].tolist() == c.e.tolist()
-    assert row[layout.out_pct].tolist() == c.pct.tolist()
+    assert row[layout.q].tolist() == c.q
+    assert row[layout.e].tolist() == c.e
+    assert row[layout.out_pct].tolist() == c.pct
     assert row[layout.q_ref].tolist() == [0.2, 0.3, 1.0]
 
 
-def test_a_cycle_keeps_no_memory():
-    c = make()
+@pytest.mark.parametrize("law", ["pd", "iftstsmc"])
+def test_a_cycle_keeps_only_its_latest_values(law):
+    c = make(law=law)
     layout = SampleLayout(N)
     row = np.zeros(layout.width)
     pos = np.array([210.0, 600.0, 500.0])
@@ -105,4 +108,42 @@ def test_a_cycle_keeps_no_memory():
         c.control(0.0)
         c.fill_row(row, layout)
 
-    assert retained_bytes(cycle, 3000) == 0
+    # The cycle replaces its lists of floats each time: after 3000 cycles it holds its latest
+    # few lists (about 2.5 kB), not a byte per cycle.
+    assert retained_bytes(cycle, 3000) < 3000
+
+
+def _cycle_on_the_coating_trajectory() -> ControlCycle:
+    from umac_ctrl.config import default_config_path, load_config
+    from umac_ctrl.trajectory import trajectory_from_config
+
+    cfg = load_config(default_config_path())
+    ctrl = make_controller("pd", 6, IdentityModel(6), 1e-3)
+    sup = Supervisor.from_config(cfg)
+    return ControlCycle(ctrl, trajectory_from_config(cfg), sup, np.ones(6), np.ones(6),
+                        SERVO_HZ)
+
+
+def test_a_tabulated_reference_is_the_sampled_one_bit_for_bit():
+    dt = 1e-3
+    table, sampled = _cycle_on_the_coating_trajectory(), _cycle_on_the_coating_trajectory()
+    assert table.tabulate_reference(3000, dt)
+    for k in [*range(0, 3000, 7), 999, 1000, 2999, 3000, 3500]:  # past the table: sampled
+        t = k * dt
+        table.reference(t)
+        sampled.reference(t)
+        assert (table.q_ref, table.dq_ref, table.ddq_ref) == \
+            (sampled.q_ref, sampled.dq_ref, sampled.ddq_ref)
+    # A time off the cycle grid is sampled, not taken from the nearest row.
+    table.reference(1.0004)
+    sampled.reference(1.0004)
+    assert table.q_ref == sampled.q_ref and table.ddq_ref == sampled.ddq_ref
+
+
+def test_a_reference_too_long_to_tabulate_is_sampled():
+    c = _cycle_on_the_coating_trajectory()
+    too_many = REFERENCE_TABLE_MAX_BYTES // (3 * 6 * 8) + 1
+    assert not c.tabulate_reference(too_many, 1e-3)
+    c.reference(0.5)
+    q_ref, _, _ = c.trajectory.sample(0.5)
+    assert c.q_ref == q_ref.tolist()

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 from allocations import retained_bytes
+from hypothesis import given
+from hypothesis import strategies as st
 
 from umac_ctrl.errors import UsageError
 from umac_ctrl.runtime.supervisor import AbortCause, Supervisor
@@ -53,11 +55,25 @@ Z3 = [0, 0, 0]
     ],
 )
 def test_state_aborts(q, dq, e, cause, words):
-    abort = sup().check_state(np.array(q, float), np.array(dq, float), np.array(e, float))
+    # Lists of floats, as the loop passes them.
+    abort = sup().check_state(*([float(x) for x in v] for v in (q, dq, e)))
     assert abort is not None and abort.cause is cause
     for w in words:
         assert w in abort.reason
     assert str(abort).startswith(cause.value + ": ")
+
+
+def test_a_sum_that_overflows_is_not_taken_for_a_non_finite_value():
+    s = sup(limits_hi=np.array([0.5, 0.5, 2e308]))
+    assert s.check_state([0.2, 0.3, 1.7e308], [0.0, 0.0, 1.7e308], [0.0, 0.0, 0.0]) is None
+    assert s.check_output([1.7e308, 1.7e308, 0.0]) is None
+
+
+def test_the_first_failing_joint_is_named():
+    abort = sup().check_state([0.2, math.inf, math.nan], [0.0] * 3, [0.0] * 3)
+    assert "s2" in abort.reason and "inf" in abort.reason
+    abort = sup().check_state([0.2, 0.3, 1.0], [0.0] * 3, [0.0, 0.05, 0.5])
+    assert abort.cause is FE and "s2" in abort.reason
 
 
 def test_non_finite_output_aborts():
@@ -118,3 +134,22 @@ def test_a_passing_cycle_allocates_nothing():
         s.comm_ok()
 
     assert retained_bytes(cycle, 5000) == 0
+
+
+def test_a_killed_amplifier_names_the_first_killed_motor():
+    s = sup()
+    assert s.check_amps(np.array([True, True, True]), [1, 2, 3]) is None
+    abort = s.check_amps(np.array([True, False, False]), [1, 2, 3])
+    assert abort.cause is AbortCause.MOTORS_KILLED and "motor #2 (s2)" in abort.reason
+
+
+@given(st.lists(st.one_of(st.floats(-300.0, 300.0), st.sampled_from(
+    [100.0, -100.0, math.nan, math.inf, -math.inf])), min_size=1, max_size=6))
+def test_saturation_is_numpys_clip_and_count(values):
+    pct = list(values)
+    want = np.clip(np.array(values), -100.0, 100.0)
+    clipped = int(np.count_nonzero(np.abs(np.array(values)) > 100.0))
+    s = sup()
+    assert s.saturate(pct) == clipped
+    np.testing.assert_array_equal(pct, want)
+    assert s.saturated_cycles == (1 if clipped else 0)

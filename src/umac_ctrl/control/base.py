@@ -3,7 +3,8 @@
 A law subclasses :class:`Controller` and implements ``_law`` (per-joint v from the errors,
 advancing its own state after using it) plus its state accessors. The hot path converts the
 (n,) inputs to Python floats once, because per-joint scalar math is far cheaper than numpy
-on arrays this small. Each law writes its per-joint formula once (see ``elementwise``) and
+on arrays this small (the loop calls :meth:`Controller.step_floats` with the floats it
+holds). Each law writes its per-joint formula once (see ``elementwise``) and
 evaluates it three ways: per joint on floats (``_law``, the step), on arrays of many runs
 (``_batch_state`` / ``_batch_law``, which :class:`~umac_ctrl.control.batch.BatchController`
 uses for Monte Carlo), and on a whole recorded sequence of inputs at once, bit for bit as
@@ -21,6 +22,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from operator import neg, sub
 from typing import Any, ClassVar
 
 import numpy as np
@@ -99,16 +101,24 @@ class Controller(ABC):
 
         Raises NonFiniteInput for NaN/inf in any input and ValueError for a wrong shape.
         """
-        q, dq = self._vec(q, "q"), self._vec(dq, "dq")
-        ql, dql = q.tolist(), dq.tolist()
-        e = [a - b for a, b in zip(ql, self._vec(q_ref, "q_ref").tolist(), strict=True)]
-        de = [a - b for a, b in zip(dql, self._vec(dq_ref, "dq_ref").tolist(), strict=True)]
-        ddq = self._vec(ddq_ref, "ddq_ref").tolist()
+        return np.array(self.step_floats(
+            t, self._vec(q, "q").tolist(), self._vec(dq, "dq").tolist(),
+            self._vec(q_ref, "q_ref").tolist(), self._vec(dq_ref, "dq_ref").tolist(),
+            self._vec(ddq_ref, "ddq_ref").tolist()))
+
+    def step_floats(self, t: float, q: list[float], dq: list[float], q_ref: list[float],
+                    dq_ref: list[float], ddq_ref: list[float]) -> list[float]:
+        """:meth:`step` on lists of n floats, τ_k as a list: the control loop's path, which
+        holds its values as floats already. Raises NonFiniteInput as ``step`` does; the lists
+        must have n values each (not checked here)."""
+        e = list(map(sub, q, q_ref))
+        de = list(map(sub, dq, dq_ref))
         # Any NaN/inf among the inputs makes this sum non-finite; only then look closer.
-        if not math.isfinite(sum(e) + sum(de) + sum(ddq)):
-            _check_finite(q=q, dq=dq, q_ref=q_ref, dq_ref=dq_ref, ddq_ref=ddq_ref)
-        mv, bias = self._mass_times(ql, dql, self._law(q, dq, e, de, ddq))
-        return np.subtract(bias, mv) if self._use_bias else np.negative(mv)
+        if not math.isfinite(sum(e) + sum(de) + sum(ddq_ref)):
+            _check_finite(q=np.array(q), dq=np.array(dq), q_ref=np.array(q_ref),
+                          dq_ref=np.array(dq_ref), ddq_ref=np.array(ddq_ref))
+        mv, bias = self._mass_times(q, dq, self._law(q, dq, e, de, ddq_ref))
+        return list(map(sub, bias, mv)) if self._use_bias else list(map(neg, mv))
 
     def sequence(self, q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray,
                  ddq_ref: np.ndarray) -> dict[str, np.ndarray] | None:
@@ -146,9 +156,9 @@ class Controller(ABC):
         return arr
 
     @abstractmethod
-    def _law(self, q: np.ndarray, dq: np.ndarray, e: list[float], de: list[float],
+    def _law(self, q: list[float], dq: list[float], e: list[float], de: list[float],
              ddq: list[float]) -> list[float]:
-        """v per joint (τ = bias − M̂·v) from q, q̇ and the errors e, ė and q̈_d as floats.
+        """v per joint (τ = bias − M̂·v) from q, q̇, the errors e, ė and q̈_d, all floats.
 
         Uses the state as it was before the step, fills ``terms``, then advances the state.
         """

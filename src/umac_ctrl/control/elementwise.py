@@ -6,7 +6,8 @@ values; the batched controller passes ``ARRAY`` and (runs, n) arrays, where nump
 ``EXACT`` is for arrays that must give bit for bit what ``SCALAR`` gives value by value (replay
 of a whole log at once): numpy's arithmetic, sqrt, copysign and maximum are correctly rounded
 like Python's, but its pow, exp, sin and cos may differ from libm's in the last bit, so
-``EXACT`` calls libm's for each element. ``abs`` and arithmetic work on both kinds as they are.
+``EXACT`` calls libm's for each element (and ``libm_exp``, ``libm_sin``, ``libm_cos`` do so for
+the formulas outside ``Ops``). ``abs`` and arithmetic work on both kinds as they are.
 """
 
 from __future__ import annotations
@@ -36,6 +37,11 @@ def _each(fn: Callable, *args: np.ndarray) -> np.ndarray:
 def libm_pow(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """x ** y element by element with Python's float power (libm's pow)."""
     return _each(operator.pow, x, y)
+
+
+def libm_exp(x: np.ndarray) -> np.ndarray:
+    """math.exp of every element."""
+    return _each(math.exp, x)
 
 
 def libm_sin(x: np.ndarray) -> np.ndarray:

@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
 from umac_ctrl.control import gains as g
-from umac_ctrl.control.elementwise import ARRAY, EXACT, SCALAR, Ops
-from umac_ctrl.control.ftstsmc import W_LAWS
+from umac_ctrl.control.elementwise import ARRAY, EXACT, Ops, sign
+from umac_ctrl.control.ftstsmc import W_LAW_DOC, W_LAWS
 from umac_ctrl.control.model import DynamicsModel
-from umac_ctrl.control.rbf import RbfNetworks, default_centres
+from umac_ctrl.control.rbf import RbfJoints, default_centres
 from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
 
 
@@ -28,6 +29,35 @@ def iftstsmc_joint(e, de, ddq, k1, k2, k3, k4, alpha, beta, eps, rate, uniform: 
     return x, s, a_eq, wdot, rate * (s * abs(s)) if paper else rate * s
 
 
+def iftstsmc_floats(e: list[float], de: list[float], ddq: list[float], w: list[float],
+                    fhat: list[float], rows: list[tuple], dt: float, uniform: bool,
+                    paper: bool) -> tuple[list[float], ...]:
+    """:func:`iftstsmc_joint` on floats for every joint, written out flat for the control loop
+    (half the cost of its calls through ``SCALAR``), bit for bit the same operations in the same
+    order: (v, s, a_eq, w after the step, dt·(Ŵ̇ coefficient)), each a list of n floats."""
+    copysign, sqrt = math.copysign, math.sqrt
+    v, s_k, a_k, w_next, coef = [], [], [], [], []
+    for ei, dei, ddi, wi, fi, (k1, k2, k3, k4, alpha, beta, eps, rate) in zip(
+            e, de, ddq, w, fhat, rows, strict=True):
+        ae = abs(ei)
+        s = dei + copysign(ae ** alpha, ei) + copysign(ae ** beta, ei)
+        # max(ae, eps) as the builtin picks it (the first argument unless eps is larger)
+        a_eq = (alpha * (eps if eps > ae else ae) ** (alpha - 1.0) * dei
+                + beta * ae ** (beta - 1.0) * dei)
+        a = abs(s)
+        r = sqrt(a)
+        half = copysign(r, s)
+        three_half = copysign(a * r, s)
+        wdot = (-k2 * sign(s) - k4 * (s * a) if uniform
+                else -k2 * half - k4 * three_half)
+        v.append(-ddi + a_eq + k1 * half + k3 * three_half - wi + fi)
+        s_k.append(s)
+        a_k.append(a_eq)
+        w_next.append(wi + dt * wdot)
+        coef.append(rate * (s * a) if paper else rate * s)
+    return v, s_k, a_k, w_next, coef
+
+
 class Iftstsmc(TwistingController):
     """v = f̂ − q̈_d + a_eq + k1·sig^½(s) + k3·sig^{3/2}(s) − w; τ = −M̂·v (or bias − M̂·v).
 
@@ -37,25 +67,28 @@ class Iftstsmc(TwistingController):
 
     name = "iftstsmc"
     PARAMS: ClassVar[dict[str, g.Param]] = {
-        "k1": g.vector(3.00, "positive"),
-        "k2": g.vector(2.30, "positive"),
-        "k3": g.vector(56.69, "positive"),
-        "k4": g.vector(229.54, "positive"),
-        "alpha": g.vector(0.52, "unit"),
-        "beta": g.vector(1.01, "above_one"),
-        "eps": g.vector(1e-4, "positive"),
-        "w_law": g.choice("paper", W_LAWS),
-        "use_bias": g.flag(False),
-        "adapt": g.choice("gradient", ("gradient", "paper")),
-        "gamma": g.vector(500.0, "positive"),
-        "leakage": g.vector(0.0, "nonnegative"),
-        "w_max": g.vector(1e4, "positive"),
-        "centres": g.matrix(),
-        "width": g.vector(1.0, "positive"),
-        "q_center": g.vector(0.0),
-        "q_span": g.vector(1.0, "positive"),
-        "v_span": g.vector(1.0, "positive"),
-        "w0": g.matrix(),
+        "k1": g.vector(3.00, "positive", "super-twisting gain k1"),
+        "k2": g.vector(2.30, "positive", "super-twisting gain k2"),
+        "k3": g.vector(56.69, "positive", "super-twisting gain k3"),
+        "k4": g.vector(229.54, "positive", "super-twisting gain k4"),
+        "alpha": g.vector(0.52, "unit", "surface exponent α"),
+        "beta": g.vector(1.01, "above_one", "surface exponent β"),
+        "eps": g.vector(1e-4, "positive", "floor ε of |e| (joint units)"),
+        "w_law": g.choice("paper", W_LAWS, W_LAW_DOC),
+        "use_bias": g.flag(False, "τ = bias − M̂·v (true: the RBF learns D) or −M̂·v (false: f + D)"),
+        "adapt": g.choice("gradient", ("gradient", "paper"), "weight update law"),
+        "gamma": g.vector(500.0, "positive", "adaptation gain γ (unused with adapt paper)"),
+        "leakage": g.vector(0.0, "nonnegative", "σ-modification σ (gradient only)"),
+        "w_max": g.vector(1e4, "positive", "projection bound on ‖Ŵ_i‖"),
+        "centres": g.matrix(tuple(map(tuple, default_centres().tolist())),
+                            g.rows_of(2, "a centre [z_q, z_v]"),
+                            "node centres in the scaled input space"),
+        "width": g.vector(1.0, "positive", "Gaussian width b"),
+        "q_center": g.vector(0.0, "finite", "input scaling: centre of q (joint units)"),
+        "q_span": g.vector(1.0, "positive", "input scaling: half-range of q (joint units)"),
+        "v_span": g.vector(1.0, "positive", "input scaling: range of q̇ (joint units/s)"),
+        "w0": g.matrix(None, g.joint_rows("centres", "weights (one per RBF centre)"),
+                       "initial weights Ŵ₀ (null: zeros)"),
     }
 
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
@@ -71,15 +104,17 @@ class Iftstsmc(TwistingController):
         if over.size:
             raise ValueError(f"{self.name}: parameter 'w0' row {int(over[0])} has norm above "
                              f"w_max {self._w_max[over[0]]}")
+        self._w_max_floats = self._w_max.tolist()
         self.gains["centres"] = centres.tolist()
         self.gains["w0"] = w0.tolist()
         self._use_bias = p["use_bias"]
         self._uniform = p["w_law"] == "uniform"
         self._paper_adapt = p["adapt"] == "paper"
-        self._rbf = RbfNetworks(centres, np.array(p["width"]), np.array(p["q_center"]),
+        self._rbf = RbfJoints(centres, np.array(p["width"]), np.array(p["q_center"]),
                                 np.array(p["q_span"]), np.array(p["v_span"]), w0)
         leak = self.dt * (np.array(p["leakage"]) * np.array(p["gamma"]))
         self._leak = leak if leak.any() and not self._paper_adapt else None
+        self._leak_floats = None if self._leak is None else self._leak.tolist()
         # dt·(adaptation gain) per joint: γ, or Γ = 3(k2 + k1²) for the paper's law.
         rate = ([self.dt * (3.0 * (k2 + k1 * k1)) for k1, k2 in zip(p["k1"], p["k2"], strict=True)]
                 if self._paper_adapt else [self.dt * x for x in p["gamma"]])
@@ -89,19 +124,13 @@ class Iftstsmc(TwistingController):
 
     def _law(self, q, dq, e, de, ddq):
         dt, uniform, paper = self.dt, self._uniform, self._paper_adapt
-        fhat = self._rbf.activate(q, dq).tolist()
-        v, s_k, a_k, w_next, coef = [], [], [], [], []
-        for ei, dei, ddi, wi, fi, row in zip(e, de, ddq, self._w, fhat, self._rows, strict=True):
-            x, s, a_eq, wdot, ci = iftstsmc_joint(ei, dei, ddi, *row, uniform, paper, SCALAR)
-            v.append(x - wi + fi)
-            s_k.append(s)
-            a_k.append(a_eq)
-            w_next.append(wi + dt * wdot)
-            coef.append(ci)
+        fhat = self._rbf.activate(q, dq)
+        v, s_k, a_k, w_next, coef = iftstsmc_floats(e, de, ddq, self._w, fhat, self._rows, dt,
+                                                    uniform, paper)
         self.terms.fhat[:] = fhat
         self.terms.wnorm[:] = self._wnorm
         self._advance(s_k, a_k, w_next)
-        self._wnorm = self._rbf.adapt(coef, self._leak, self._w_max)
+        self._wnorm = self._rbf.adapt(coef, self._leak_floats, self._w_max_floats)
         return v
 
     def _batch_state(self, runs: int) -> dict[str, Any]:
@@ -138,7 +167,7 @@ class Iftstsmc(TwistingController):
 
     def state(self) -> dict[str, np.ndarray]:
         """{"w": (n,), "weights": (n, m)}."""
-        return {"w": np.array(self._w), "weights": self._rbf.weights.copy()}
+        return {"w": np.array(self._w), "weights": self._rbf.weights}
 
     def load_state(self, snap: Mapping[str, np.ndarray]) -> None:
         """Restore {"w": (n,), "weights": (n, m)}."""
@@ -146,5 +175,5 @@ class Iftstsmc(TwistingController):
         weights = self._state_array(snap, "weights", self._rbf.weights.shape)
         w = self._state_array(snap, "w", (self.n,))
         self._w = w.tolist()
-        self._rbf.weights[:] = weights
+        self._rbf.set_weights(weights)
         self._wnorm = self._rbf.norms()

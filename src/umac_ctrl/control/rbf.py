@@ -1,20 +1,30 @@
-"""Gaussian RBF networks, one per joint, evaluated for all joints at once.
+"""Gaussian RBF networks, one per joint: on floats for one run, on arrays for many.
 
-numpy pays here (unlike the per-joint sliding-mode math): the n×m layer is a handful of
-whole-array operations on preallocated buffers instead of n·m scalar exponentials. The same
-code serves a batch of independent runs (inputs (runs, n)) and a recorded sequence of states.
-The layer is stored centre-major, (m, …, n): broadcasting along a short last axis costs numpy
-several times what whole contiguous arrays do, and the sum over centres is then a sum of
-m whole arrays in order, the same for one state, a batch or a sequence.
+:class:`RbfJoints` is the controller's own networks, stepped once a cycle: n·m = 30 scalar
+exponentials and products on Python floats cost less than the two dozen numpy calls the same
+layer takes on arrays this small (each call costs about a microsecond), and it is what the
+loop runs. :class:`RbfNetworks` evaluates the same layer on arrays, for a batch of
+independent runs (inputs (runs, n)) and for a recorded sequence of states. It stores the layer
+centre-major, (m, …, n): broadcasting along a short last axis costs numpy several times what
+whole contiguous arrays do, and the sum over centres is then a sum of m whole arrays in order.
+
+Both take the same IEEE operations in the same order (sums over the centres in order
+j = 0, 1, …), so a sequence with libm's exp (``exact``) is bit for bit what the float steps
+give; a batch uses numpy's exp, which may round the last bit differently.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+from functools import reduce
+from itertools import repeat
+from operator import add, mul
 from typing import Any
 
 import numpy as np
+
+from umac_ctrl.control.elementwise import libm_exp
 
 
 def default_centres(m: int = 5) -> np.ndarray:
@@ -41,26 +51,17 @@ def _add_in_order(terms: np.ndarray) -> np.ndarray:
 class RbfNetworks:
     """h_ij = exp(−‖z_i − c_j‖² / (2b²)), z_i = [(q_i − q̄_i)/Δq_i, q̇_i/v̄_i]; f̂_i = Ŵ_iᵀh_i.
 
-    ``w0`` has shape (n, m) for one run; :meth:`for_runs` gives the same networks for a batch.
-    ``weights`` shows Ŵ as (…, n, m) (a writable view of the centre-major store).
+    ``w0`` has shape (…, n, m): (n, m) for one state, (runs, n, m) for a batch. ``exact``
+    takes libm's exp (as :class:`RbfJoints` does) instead of numpy's, at some cost.
     """
 
     def __init__(self, centres: np.ndarray, width: np.ndarray, q_center: np.ndarray,
-                 q_span: np.ndarray, v_span: np.ndarray, w0: np.ndarray) -> None:
+                 q_span: np.ndarray, v_span: np.ndarray, w0: np.ndarray, *,
+                 exact: bool = False) -> None:
         self._spec = (centres, width, q_center, q_span, v_span)
-        self._w0 = np.moveaxis(w0, -1, 0).copy()  # (m, …, n), never a view of the caller's
-        self._w = self._w0.copy()
+        self._exact = exact
+        self._w = np.moveaxis(w0, -1, 0).copy()  # (m, …, n), never a view of the caller's
         self._allocate(self._w.shape)
-
-    def for_runs(self, runs: int) -> RbfNetworks:
-        """Networks for ``runs`` independent runs, each starting from this one's Ŵ₀."""
-        w0 = np.moveaxis(self._w0, 0, -1)
-        return RbfNetworks(*self._spec, np.broadcast_to(w0, (runs, *w0.shape)))
-
-    @property
-    def weights(self) -> np.ndarray:
-        """Ŵ of shape (…, n, m): a view, so assigning into it sets the weights."""
-        return np.moveaxis(self._w, 0, -1)
 
     def _allocate(self, shape: tuple[int, ...]) -> None:
         """The work buffers and tiled constants for a centre-major layer of ``shape``."""
@@ -92,7 +93,10 @@ class RbfNetworks:
         np.multiply(tmp, tmp, out=tmp)
         np.add(d, tmp, out=d)
         np.divide(d, self._neg_two_b2, out=d)
-        np.exp(d, out=h)
+        if self._exact:
+            h[...] = libm_exp(d)
+        else:
+            np.exp(d, out=h)
         np.multiply(self._w, h, out=tmp)
         return self._sum_centres(tmp)
 
@@ -143,6 +147,91 @@ class RbfNetworks:
             norms = np.where(over, w_max, norms)
         return norms
 
+
+class RbfJoints:
+    """The networks of one run on Python floats (see the module doc).
+
+    ``w0`` has shape (n, m); each step calls :meth:`activate` and then :meth:`adapt`, with the
+    meanings of :class:`RbfNetworks`' methods, on lists of n floats. :meth:`sequence` and
+    :meth:`for_runs` hand the same networks to :class:`RbfNetworks`.
+    """
+
+    def __init__(self, centres: np.ndarray, width: np.ndarray, q_center: np.ndarray,
+                 q_span: np.ndarray, v_span: np.ndarray, w0: np.ndarray) -> None:
+        self._spec = (centres, width, q_center, q_span, v_span)
+        self._w0 = np.array(w0, dtype=float)
+        n, m = self._w0.shape
+        self._centres = [(float(c0), float(c1)) for c0, c1 in centres]
+        # Per joint: q̄, Δq, v̄ and −2b², the last formed as RbfNetworks forms it.
+        self._joints = list(zip(*(np.broadcast_to(x, (n,)).tolist()
+                                  for x in (q_center, q_span, v_span, -2.0 * width * width)),
+                                strict=True))
+        self._w = self._w0.tolist()  # Ŵ, joint-major: n lists of m floats
+        self._h = [[0.0] * m for _ in range(n)]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Ŵ as a new (n, m) array."""
+        return np.array(self._w)
+
+    def set_weights(self, weights: np.ndarray) -> None:
+        """Ŵ = ``weights`` (n, m)."""
+        self._w = np.array(weights, dtype=float).reshape(self._w0.shape).tolist()
+
+    def activate(self, q: list[float], dq: list[float]) -> list[float]:
+        """Fill the layer h for the state (q, q̇) and return f̂ per joint."""
+        exp, centres, fhat, layer = math.exp, self._centres, [], []
+        for qi, dqi, (qc, qs, vs, neg_two_b2), w in zip(q, dq, self._joints, self._w,
+                                                         strict=True):
+            z0 = (qi - qc) / qs
+            z1 = dqi / vs
+            h = []
+            for c0, c1 in centres:  # a plain loop: cheaper than a comprehension's frame
+                d0 = z0 - c0
+                d1 = z1 - c1
+                h.append(exp((d0 * d0 + d1 * d1) / neg_two_b2))
+            layer.append(h)
+            # reduce adds in order from the first term, as numpy's sum over centres does
+            # (sum() starts from 0, and from Python 3.12 on compensates its rounding).
+            fhat.append(reduce(add, map(mul, w, h)))
+        self._h = layer
+        return fhat
+
+    def adapt(self, coef: list[float], leak: list[float] | None,
+              w_max: list[float]) -> list[float]:
+        """:meth:`RbfNetworks.adapt` on floats: the Euler step with the last layer, the
+        projection, and the new ‖Ŵ_i‖ per joint."""
+        sqrt, weights, norms = math.sqrt, [], []
+        for i, (w, h, c) in enumerate(zip(self._w, self._h, coef, strict=True)):
+            if leak is None:
+                w = list(map(add, w, map(mul, h, repeat(c))))
+            else:
+                li = leak[i]
+                w = [wj + (hj * c - li * wj) for wj, hj in zip(w, h, strict=True)]
+            norm = sqrt(reduce(add, map(mul, w, w)))
+            if norm > w_max[i]:
+                scale = w_max[i] / norm
+                w = [x * scale for x in w]
+                norm = w_max[i]
+            weights.append(w)
+            norms.append(norm)
+        self._w = weights
+        return norms
+
+    def norms(self) -> list[float]:
+        """‖Ŵ_i‖ per joint."""
+        return [math.sqrt(reduce(add, map(mul, w, w))) for w in self._w]
+
+    def sequence(self, q: np.ndarray, dq: np.ndarray, coef: np.ndarray,
+                 w_max: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`RbfNetworks.sequence` from the current weights, with libm's exp: bit for
+        bit what the steps give."""
+        return RbfNetworks(*self._spec, self.weights, exact=True).sequence(q, dq, coef, w_max)
+
+    def for_runs(self, runs: int) -> RbfNetworks:
+        """Networks for ``runs`` independent runs on arrays, each starting from Ŵ₀."""
+        return RbfNetworks(*self._spec, np.broadcast_to(self._w0, (runs, *self._w0.shape)))
+
     def reset(self) -> None:
         """Ŵ = Ŵ₀."""
-        self._w[:] = self._w0
+        self._w = self._w0.tolist()

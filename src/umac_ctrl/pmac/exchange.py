@@ -13,6 +13,8 @@ The read-back of the heartbeat ties the reply to this request: a reply to an ear
 The Mn39 definitions come from :meth:`CycleExchange.setup_commands`, sent once at start-up.
 
 The reply is 3n+2 CR-terminated numbers then ACK; it is parsed into arrays allocated once.
+A reply of plain decimals (digits, sign, point: what the controller prints) takes a fast
+path; anything else goes through the strict parse, which names what is wrong.
 """
 
 from __future__ import annotations
@@ -38,6 +40,9 @@ from umac_ctrl.pmac.wire import (
 MAX_HEARTBEAT = (1 << 35) - 1
 OUTPUT_DECIMALS = 4  # 0.0001 % of Ixx69: finer than a 16-bit DAC step (0.003 %)
 _BITS = (0.0, 1.0)
+# Deletes the characters of a plain decimal. On a string of only these, float() succeeds
+# exactly when NUMBER (which adds only an exponent) matches, with no whitespace, "_", nan or inf.
+_PLAIN_DELETE = str.maketrans("", "", "0123456789+-.")
 
 
 def amp_enabled_mvar(motor: int) -> int:
@@ -51,11 +56,13 @@ class CycleReading:
     writes: False means the controller killed the motor), ``echo`` (the watchdog's copy of
     the heartbeat)."""
 
-    __slots__ = ("amp_enabled", "echo", "pos_counts", "vel_counts")
+    __slots__ = ("_counts", "amp_enabled", "echo", "pos_counts", "vel_counts")
 
     def __init__(self, n: int) -> None:
-        self.pos_counts = np.zeros(n)
-        self.vel_counts = np.zeros(n)
+        # Positions and velocities are views of one array: one copy per cycle fills both.
+        self._counts = np.zeros(2 * n)
+        self.pos_counts = self._counts[:n]
+        self.vel_counts = self._counts[n:]
         self.amp_enabled = np.zeros(n, dtype=bool)
         self.echo = 0
 
@@ -79,6 +86,7 @@ class CycleExchange:
         # One regex over the whole reply is several times cheaper than one per value.
         self._shape = re.compile(rf"(?:{NUMBER.pattern}\r){{{self.expect_lines - 1}}}"
                                  rf"{NUMBER.pattern}")
+        self._separators = "\r" * (self.expect_lines - 1)  # what a plain reply's join leaves
         self.reading = CycleReading(self.n)
         self._sent = -1  # the heartbeat of the line last encoded
 
@@ -88,10 +96,10 @@ class CycleExchange:
         return [commands.define_m(amp_enabled_mvar(m), "X", MOTOR_BLOCK * m + MOTOR_STATUS1_REG,
                                   AMP_ENABLED_BIT, 1) for m in self.motors]
 
-    def encode(self, outputs_pct: np.ndarray, heartbeat: int) -> str:
-        """The request line; GuardError if an output is not finite within ±100 % or the
-        heartbeat is not an int in 0..2**35-1."""
-        vals = outputs_pct.tolist()
+    def encode(self, outputs_pct: Sequence[float], heartbeat: int) -> str:
+        """The request line for n outputs (a list of floats, or an array); GuardError if an
+        output is not finite within ±100 % or the heartbeat is not an int in 0..2**35-1."""
+        vals = outputs_pct.tolist() if isinstance(outputs_pct, np.ndarray) else list(outputs_pct)
         if len(vals) != self.n:
             raise GuardError(f"refused: {len(vals)} outputs for {self.n} motors")
         for x in vals:
@@ -122,11 +130,9 @@ class CycleExchange:
         if len(lines) != self.expect_lines:
             raise PmacProtocolError(
                 f"cycle reply has {len(lines)} lines, expected {self.expect_lines}: {lines!r}")
-        if self._shape.fullmatch("\r".join(lines)) is None:
-            for s in lines:
-                parse_number(s, "cycle reply")  # raises, naming the bad value
-            raise PmacProtocolError(f"cycle reply {lines!r} is malformed")
-        vals = [float(s) for s in lines]
+        vals = self._plain_values(lines)
+        if vals is None:
+            vals = self._strict_values(lines)
         # NUMBER admits no nan/inf spelling, but a mantissa of 309+ digits still overflows.
         if not all(map(math.isfinite, vals)):
             raise PmacProtocolError(f"cycle reply {lines!r} has a value out of range")
@@ -142,10 +148,29 @@ class CycleExchange:
         if echo != int(echo):
             raise PmacProtocolError(f"heartbeat echo {lines[-2]!r} is not an integer")
         r.amp_enabled[:] = amps
-        r.pos_counts[:] = vals[n:2 * n]
-        r.vel_counts[:] = vals[2 * n:3 * n]
+        r._counts[:] = vals[n:3 * n]
         r.echo = int(echo)
         return r
+
+    def _plain_values(self, lines: list[str]) -> list[float] | None:
+        """The reply's values if every line is a plain decimal (only digits, signs, points),
+        else None. On such lines float() accepts exactly what NUMBER does, so no regex is
+        needed; the join must leave only its own separators (no line holds a CR)."""
+        if "\r".join(lines).translate(_PLAIN_DELETE) != self._separators:
+            return None
+        try:
+            return list(map(float, lines))
+        except ValueError:  # e.g. "1-2" or "." : the strict parse names it
+            return None
+
+    def _strict_values(self, lines: list[str]) -> list[float]:
+        """The reply's values if every line matches NUMBER, else PmacProtocolError naming the
+        first bad value (or the reply, when the lines are numbers but the whole is not)."""
+        if self._shape.fullmatch("\r".join(lines)) is None:
+            for s in lines:
+                parse_number(s, "cycle reply")  # raises, naming the bad value
+            raise PmacProtocolError(f"cycle reply {lines!r} is malformed")
+        return [float(s) for s in lines]
 
     def request_bytes(self, heartbeat_digits: int = 11) -> int:
         """Worst-case bytes of the request line (every output ``-100.0000``), without framing."""

@@ -1,14 +1,24 @@
 """One control cycle's arithmetic: counts in, supervised drive outputs and a log row out.
 
-All buffers are made once; a cycle only writes into them. The I/O (the exchange) and the
-timing live in the service; this module is pure computation so it can be tested on its own.
+The cycle's values are lists of n Python floats, replaced each cycle: on six joints a float
+operation costs a fraction of a numpy call, and the controller's step works on floats anyway
+(``Controller.step_floats``). Division, multiplication and subtraction round alike on floats
+and arrays, so the values are bit for bit those of the same formulas on arrays. The I/O (the
+exchange) and the timing live in the service; this module is pure computation so it can be
+tested on its own.
 """
 
 from __future__ import annotations
 
+from operator import mul, sub, truediv
+
 import numpy as np
 
 from umac_ctrl.runtime.supervisor import Abort, Supervisor
+
+# Largest reference table (q_d, q̇_d, q̈_d of every cycle) made ahead of a run: 16 MiB holds
+# 116 s of six joints at 1 kHz (the 26-s cycle takes 3.6 MiB). Longer runs sample as they go.
+REFERENCE_TABLE_MAX_BYTES = 16 << 20
 
 
 class ControlCycle:
@@ -17,7 +27,8 @@ class ControlCycle:
     ``counts_per_unit`` and ``output_scale`` are (n,) arrays from ``machine.joints``;
     ``servo_hz`` is the controller's servo rate (from I10), which turns the PMAC's velocity in
     counts per servo cycle into counts per second. ``pct`` holds the outputs (percent of Ixx69)
-    to send with the next exchange; it starts at zero.
+    to send with the next exchange; it starts at zero. ``q``, ``dq``, ``q_ref``, ``dq_ref``,
+    ``ddq_ref``, ``e``, ``u_raw``, ``u_sat`` and ``pct`` are lists of n floats.
     """
 
     def __init__(
@@ -33,31 +44,55 @@ class ControlCycle:
         self.controller = controller
         self.trajectory = trajectory
         self.supervisor = supervisor
-        self.counts_per_unit = np.array(counts_per_unit, dtype=float).reshape(n)
-        self.output_scale = np.array(output_scale, dtype=float).reshape(n)
-        self.vel_scale = servo_hz / self.counts_per_unit
-        self.pct_per_unit = 100.0 / self.output_scale
-        self.unit_per_pct = self.output_scale / 100.0
-        self.q = np.zeros(n)
-        self.dq = np.zeros(n)
-        self.q_ref = np.zeros(n)
-        self.dq_ref = np.zeros(n)
-        self.ddq_ref = np.zeros(n)
-        self.e = np.zeros(n)
-        self.u_raw = np.zeros(n)
-        self.u_sat = np.zeros(n)
-        self.pct = np.zeros(n)
+        cpu = np.array(counts_per_unit, dtype=float).reshape(n)
+        scale = np.array(output_scale, dtype=float).reshape(n)
+        self._cpu = cpu.tolist()
+        self._vel_scale = (servo_hz / cpu).tolist()
+        self._pct_per_unit = (100.0 / scale).tolist()
+        self._unit_per_pct = (scale / 100.0).tolist()
+        # The trajectory writes into arrays; the cycle reads them back as floats.
+        self._ref = (np.zeros(n), np.zeros(n), np.zeros(n))
+        self._table: np.ndarray | None = None  # (cycles, 3, n), see tabulate_reference
+        self._table_dt = 1.0
+        self.q, self.dq, self.e = [0.0] * n, [0.0] * n, [0.0] * n
+        self.q_ref, self.dq_ref, self.ddq_ref = [0.0] * n, [0.0] * n, [0.0] * n
+        self.u_raw, self.u_sat, self.pct = [0.0] * n, [0.0] * n, [0.0] * n
         self.saturated = 0  # outputs clipped to ±100 % in the last cycle
 
     def measure(self, pos_counts: np.ndarray, vel_counts: np.ndarray) -> None:
         """Counts (and counts per servo cycle) to joint units (and joint units per second)."""
-        np.divide(pos_counts, self.counts_per_unit, out=self.q)
-        np.multiply(vel_counts, self.vel_scale, out=self.dq)
+        self.q = list(map(truediv, pos_counts.tolist(), self._cpu))
+        self.dq = list(map(mul, vel_counts.tolist(), self._vel_scale))
+
+    def tabulate_reference(self, cycles: int, dt: float) -> bool:
+        """Sample the reference of cycles 0 … cycles−1 (t = k·dt) ahead of the run, so that
+        :meth:`reference` only looks it up (a sample costs several microseconds a cycle).
+        Returns False, and keeps sampling as it goes, when the table would exceed
+        ``REFERENCE_TABLE_MAX_BYTES``."""
+        n = self.controller.n
+        if cycles * 3 * n * 8 > REFERENCE_TABLE_MAX_BYTES:
+            return False
+        table = np.empty((cycles, 3, n))
+        sample = self.trajectory.sample_into
+        for k in range(cycles):
+            row = table[k]
+            sample(k * dt, row[0], row[1], row[2])
+        self._table, self._table_dt = table, dt
+        return True
 
     def reference(self, t: float) -> None:
-        """Sample the reference at nominal time ``t`` and form the error e = q − q_ref."""
-        self.trajectory.sample_into(t, self.q_ref, self.dq_ref, self.ddq_ref)
-        np.subtract(self.q, self.q_ref, out=self.e)
+        """The reference at nominal time ``t`` (looked up when ``t`` is a tabulated k·dt, else
+        sampled), and the error e = q − q_ref."""
+        table, dt = self._table, self._table_dt
+        k = round(t / dt) if table is not None else -1
+        if 0 <= k < len(table) and k * dt == t:
+            self.q_ref, self.dq_ref, self.ddq_ref = table[k].tolist()
+        else:
+            q_ref, dq_ref, ddq_ref = self._ref
+            self.trajectory.sample_into(t, q_ref, dq_ref, ddq_ref)
+            self.q_ref, self.dq_ref, self.ddq_ref = (q_ref.tolist(), dq_ref.tolist(),
+                                                     ddq_ref.tolist())
+        self.e = list(map(sub, self.q, self.q_ref))
 
     def control(self, t: float) -> Abort | None:
         """Check the state, step the controller, check and scale its output.
@@ -68,15 +103,15 @@ class ControlCycle:
         abort = sup.check_state(self.q, self.dq, self.e)
         if abort is not None:
             return abort
-        u = self.controller.step(t, self.q, self.dq, self.q_ref, self.dq_ref, self.ddq_ref)
-        self.u_raw[:] = u
+        self.u_raw = self.controller.step_floats(t, self.q, self.dq, self.q_ref, self.dq_ref,
+                                                 self.ddq_ref)
         abort = sup.check_output(self.u_raw)
         if abort is not None:
             return abort
-        pct = self.pct
-        np.multiply(self.u_raw, self.pct_per_unit, out=pct)
+        pct = list(map(mul, self.u_raw, self._pct_per_unit))
         self.saturated = sup.saturate(pct)
-        np.multiply(pct, self.unit_per_pct, out=self.u_sat)
+        self.u_sat = list(map(mul, pct, self._unit_per_pct))
+        self.pct = pct
         return None
 
     def fill_row(self, row: np.ndarray, layout) -> None:

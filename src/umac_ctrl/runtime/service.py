@@ -138,6 +138,8 @@ class ControlService:
         self.motors = [j.motor for j in joints]
         self.names = [j.name for j in joints]
         self.scheduler = Scheduler.at_rate(cfg.loop.rate_hz, clock)
+        self.dt = self.scheduler.period_ns * 1e-9  # cycle k runs at nominal time k·dt
+        self.n_cycles = round(self.duration / self.dt)
         self.stats = LoopStats(self.scheduler.period_ns)
         self.exchange = CycleExchange(
             self.motors, cfg.safety.heartbeat_var, cfg.safety.heartbeat_echo_var
@@ -194,6 +196,8 @@ class ControlService:
             np.array([j.output_scale for j in self.cfg.machine.joints]),
             self.servo_hz,
         )
+        # About a second of sampling here (the 26-s cycle) instead of several µs every cycle.
+        self.cycle.tabulate_reference(self.n_cycles, self.dt)
         for motor in self.motors:
             self.pmac.command(commands.enable(motor))
         self._check_motors_closed_loop()
@@ -266,8 +270,7 @@ class ControlService:
         pmac, xch, clock, logger = self.pmac, self.exchange, self.clock, self.logger
         layout = logger.layout if logger is not None else None
         transport = pmac.transport
-        dt = sched.period_ns * 1e-9
-        n_cycles = round(self.duration / dt)
+        dt, n_cycles = self.dt, self.n_cycles
         stats_every = max(1, round(1.0 / dt))
         motors = self.motors
         exchanges0 = transport.counters.exchanges

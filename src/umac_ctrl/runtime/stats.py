@@ -1,11 +1,14 @@
 """Constant-memory running statistics of the loop (O(1) per cycle, no per-cycle allocation).
 
-Lateness goes into a log-binned histogram (fixed bins, so percentiles cost nothing per cycle
-and are read once a second); compute and round-trip times into Welford accumulators.
+Lateness, compute and round-trip times go into log-binned histograms (fixed bins, so
+percentiles cost nothing per cycle and are read once a second); compute and round-trip times
+also into Welford accumulators (mean, spread, extremes).
 """
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 
 
@@ -91,12 +94,34 @@ class LogHistogram:
         if not self.total:
             return 0.0
         rank = max(1, math.ceil(p * self.total))
-        seen = 0
-        for i, c in enumerate(self.counts):
-            seen += c
-            if seen >= rank:
-                return min(self.upper_edge(i), self.max)
-        return self.max
+        # The first bin whose running count reaches the rank; accumulate and bisect run in C,
+        # so a snapshot stays far below a cycle's time even with hundreds of bins.
+        i = bisect.bisect_left(list(itertools.accumulate(self.counts)), rank)
+        return min(self.upper_edge(i), self.max)
+
+
+# Bins per decade for compute and round-trip times: a percentile then errs high by at most
+# 10^(1/100) − 1 ≈ 2.3 %, fine enough to compare a p50 of about 100 µs with its target.
+TIMING_BINS_PER_DECADE = 100
+
+
+class Timing:
+    """A duration's running figures: Welford's moments plus a histogram for percentiles."""
+
+    __slots__ = ("hist", "moments")
+
+    def __init__(self) -> None:
+        self.moments = Welford()
+        self.hist = LogHistogram(per_decade=TIMING_BINS_PER_DECADE)
+
+    def add(self, x: float) -> None:
+        self.moments.add(x)
+        self.hist.add(x)
+
+    def snapshot(self) -> dict[str, float]:
+        """Welford's snapshot plus ``p50`` and ``p99`` (0 when empty)."""
+        return {**self.moments.snapshot(), "p50": self.hist.percentile(0.5),
+                "p99": self.hist.percentile(0.99)}
 
 
 class LoopStats:
@@ -112,8 +137,8 @@ class LoopStats:
         self.round_trips = 0
         self.lateness_us = LogHistogram()
         self.period_us = Welford()
-        self.compute_us = Welford()
-        self.rtt_us = Welford()
+        self.compute_us = Timing()
+        self.rtt_us = Timing()
         self.started_ns = 0
         self.last_ns = 0
 

@@ -1,14 +1,17 @@
 """The safety supervisor: per-cycle checks that end a run, and output saturation.
 
-Every check works on preallocated buffers, so a cycle that passes allocates nothing; only an
-abort builds its reason string, which names the joint and the values.
+The checks work on the loop's lists of floats and keep nothing, so a cycle that passes
+retains no memory; only an abort builds its reason string, which names the joint and the
+values.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from operator import gt, lt
 
 import numpy as np
 
@@ -39,7 +42,9 @@ class Abort:
 class Supervisor:
     """Checks the state, the controller output and the link every cycle.
 
-    ``limits_lo``/``limits_hi``/``following_error_limit`` are (n,) arrays in joint units.
+    ``limits_lo``/``limits_hi``/``following_error_limit`` are (n,) arrays in joint units. The
+    per-cycle checks take lists of n floats (what the loop holds): on six values a loop over
+    floats costs a fraction of the numpy calls the same tests take on arrays.
     """
 
     def __init__(
@@ -63,9 +68,7 @@ class Supervisor:
         self.consecutive_comm_failures = 0
         self.saturated_cycles = 0
         self.saturated_samples = 0
-        self._mask = np.zeros(n, dtype=bool)
-        self._mask_hi = np.zeros(n, dtype=bool)
-        self._abs = np.zeros(n)
+        self._lo, self._hi, self._fe = self.lo.tolist(), self.hi.tolist(), self.fe_limit.tolist()
 
     @classmethod
     def from_config(cls, cfg) -> Supervisor:
@@ -80,49 +83,44 @@ class Supervisor:
             max_echo_lag=cfg.safety.heartbeat_echo_max_lag,
         )
 
-    def _first(self) -> int:
-        return int(np.argmax(self._mask))
-
-    def check_state(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray) -> Abort | None:
-        """Non-finite q/dq, q outside the joint limits, |e| above the following-error limit."""
-        m = self._mask
-        for name, x in (("q", q), ("dq", dq)):
-            np.isfinite(x, out=m)
-            if not m.all():
-                np.logical_not(m, out=m)
-                i = self._first()
-                return Abort(
-                    AbortCause.NON_FINITE_STATE,
-                    f"{self.names[i]}: {name} = {x[i]!r} is not finite",
-                )
-        np.less(q, self.lo, out=m)
-        np.logical_or(m, np.greater(q, self.hi, out=self._mask_hi), out=m)
-        if m.any():
-            i = self._first()
-            return Abort(
-                AbortCause.JOINT_LIMIT,
-                f"{self.names[i]}: q = {q[i]:.6g} outside limits "
-                f"[{self.lo[i]:.6g}, {self.hi[i]:.6g}]",
-            )
-        np.abs(e, out=self._abs)
-        np.greater(self._abs, self.fe_limit, out=m)
-        if m.any():
-            i = self._first()
-            return Abort(
-                AbortCause.FOLLOWING_ERROR,
-                f"{self.names[i]}: |e| = {abs(e[i]):.6g} > limit {self.fe_limit[i]:.6g}",
-            )
+    def check_state(self, q: Sequence[float], dq: Sequence[float],
+                    e: Sequence[float]) -> Abort | None:
+        """Non-finite q/dq, q outside the joint limits, |e| above the following-error limit
+        (each of n floats; the first joint that fails is named)."""
+        # A sum of finite values is finite unless it overflows; only then look closer.
+        if not math.isfinite(sum(q) + sum(dq)):
+            for name, x in (("q", q), ("dq", dq)):
+                for i, xi in enumerate(x):
+                    if not math.isfinite(xi):
+                        return Abort(AbortCause.NON_FINITE_STATE,
+                                     f"{self.names[i]}: {name} = {xi!r} is not finite")
+        # Each test first over all joints at C speed (map), then, only when one fails, joint by
+        # joint to name it.
+        if any(map(lt, q, self._lo)) or any(map(gt, q, self._hi)):
+            for i, (qi, lo, hi) in enumerate(zip(q, self._lo, self._hi, strict=True)):
+                if qi < lo or qi > hi:
+                    return Abort(
+                        AbortCause.JOINT_LIMIT,
+                        f"{self.names[i]}: q = {qi:.6g} outside limits [{lo:.6g}, {hi:.6g}]",
+                    )
+        if any(map(gt, map(abs, e), self._fe)):
+            for i, (ei, limit) in enumerate(zip(e, self._fe, strict=True)):
+                if abs(ei) > limit:
+                    return Abort(
+                        AbortCause.FOLLOWING_ERROR,
+                        f"{self.names[i]}: |e| = {abs(ei):.6g} > limit {limit:.6g}",
+                    )
         return None
 
-    def check_output(self, u: np.ndarray) -> Abort | None:
-        """A non-finite controller output."""
-        m = self._mask
-        np.isfinite(u, out=m)
-        if m.all():
+    def check_output(self, u: Sequence[float]) -> Abort | None:
+        """A non-finite controller output (n floats)."""
+        if math.isfinite(sum(u)):
             return None
-        np.logical_not(m, out=m)
-        i = self._first()
-        return Abort(AbortCause.NON_FINITE_OUTPUT, f"{self.names[i]}: u = {u[i]!r} is not finite")
+        for i, ui in enumerate(u):
+            if not math.isfinite(ui):
+                return Abort(AbortCause.NON_FINITE_OUTPUT,
+                             f"{self.names[i]}: u = {ui!r} is not finite")
+        return None  # the sum overflowed: every output is finite
 
     def comm_ok(self) -> None:
         """An exchange succeeded: the failure count starts again."""
@@ -142,9 +140,10 @@ class Supervisor:
     def check_amps(self, enabled: np.ndarray, motors: Sequence[int]) -> Abort | None:
         """Every amplifier still enabled: a disabled one was killed by the controller (a PLC's
         CMD^K, a terminal's ^K, the watchdog), and the host must not drive it back on."""
-        if enabled.all():
+        flags = enabled.tolist()  # all() on a list costs a tenth of ndarray.all()
+        if all(flags):
             return None
-        i = int(np.argmin(enabled))
+        i = flags.index(False)
         return Abort(AbortCause.MOTORS_KILLED,
                      f"motor #{motors[i]} ({self.names[i]}) killed by the controller "
                      "(amplifier disabled)")
@@ -164,13 +163,22 @@ class Supervisor:
             why = f"echo {echo} lags heartbeat {heartbeat} by {lag} > {self.max_echo_lag} cycles"
         return Abort(AbortCause.HEARTBEAT_ECHO, f"watchdog PLC {why}")
 
-    def saturate(self, pct: np.ndarray) -> int:
+    def saturate(self, pct: list[float]) -> int:
         """Clip outputs (percent of Ixx69) to ±100 % in place; return how many were clipped."""
-        np.greater(np.abs(pct, out=self._abs), 100.0, out=self._mask)
-        if not self._mask.any():
+        # max/min skip NaN unless it comes first (then they give NaN and the loop runs): either
+        # way a NaN is neither clipped nor counted, as in the loop.
+        if max(pct) <= 100.0 and min(pct) >= -100.0:
             return 0
-        np.clip(pct, -100.0, 100.0, out=pct)
-        clipped = int(np.count_nonzero(self._mask))
-        self.saturated_cycles += 1
-        self.saturated_samples += clipped
+        clipped = 0
+        for i, x in enumerate(pct):
+            if x > 100.0:
+                pct[i] = 100.0
+            elif x < -100.0:
+                pct[i] = -100.0
+            else:
+                continue
+            clipped += 1
+        if clipped:
+            self.saturated_cycles += 1
+            self.saturated_samples += clipped
         return clipped
