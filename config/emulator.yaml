@@ -37,27 +37,28 @@ machine:                     # required
 
 controller:                  # required
   # name (required): which law runs: iftstsmc | ftstsmc | ftstsmc1 | ftsmc | pd.
-  # The gain sets below are the keyword arguments of make_controller (CONTROL.md); each gain is
-  # a scalar or per joint. A gain set or gain left out (or null) takes the law's default, which
-  # is the paper's value shown here. Rules (CONTROL.md): every k, c, lam, eta, ks, kp, kd, eps,
-  # gamma (adaptation), w_max, width > 0; rho, leakage >= 0; alpha and ftsmc's gamma in (0, 1);
-  # ftstsmc beta > 1; iftstsmc beta >= 1; w_law paper | uniform.
+  # The gain sets below are the keyword arguments of make_controller. Each law's PARAMS declares
+  # them (docs/CONTROL.md, "Parameters"); the comments give each gain's rule. A gain is a scalar
+  # or per joint. A gain set or gain left out (or null) takes the law's default, which is the
+  # paper's value shown here.
   name: iftstsmc
-  # ftsmc: lam (λ), gamma (γ, the exponent), eta (η, switching gain), ks (k_s), eps (|e| floor, joint units)
+  # ftsmc: lam > 0 (surface gain λ); gamma in (0, 1) (surface exponent γ); eta >= 0 (switching
+  # gain η); ks > 0 (reaching gain k_s); eps > 0 (|e| floor, joint units)
   ftsmc:    {lam: 1.0, gamma: 0.66, eta: 2.0, ks: 10.0, eps: 1.0e-4}
-  # ftstsmc: k1..k4 (super-twisting gains), rho (ρ, switching gain), alpha, beta (surface
-  # exponents), eps (|e| floor, joint units), w_law (paper: sig^½/sig^{3/2}; uniform: sign/sig²)
+  # ftstsmc: k1, k2, k3, k4 > 0 (super-twisting gains); rho >= 0 (switching gain ρ); alpha in
+  # (0, 1), beta > 1 (surface exponents); eps > 0 (|e| floor, joint units); w_law paper | uniform
+  # (paper: sig^½, sig^{3/2}; uniform: sign, sig²)
   ftstsmc:  {k1: 1.80, k2: 1.90, k3: 18.70, k4: 6.40, rho: 2.00, alpha: 0.66, beta: 2.00, eps: 1.0e-4, w_law: paper}
-  # ftstsmc1: c (linear surface slope, 1/s), k1..k4 as ftstsmc
+  # ftstsmc1: c > 0 (linear surface slope, 1/s); k1, k2, k3, k4 > 0 (super-twisting gains)
   ftstsmc1: {c: 5.0, k1: 1.80, k2: 1.90, k3: 18.70, k4: 6.40}
   iftstsmc:
-    k1: 3.00            # default 3.00
-    k2: 2.30            # default 2.30
-    k3: 56.69           # default 56.69
-    k4: 229.54          # default 229.54
+    k1: 3.00            # > 0; default 3.00
+    k2: 2.30            # > 0; default 2.30
+    k3: 56.69           # > 0; default 56.69
+    k4: 229.54          # > 0; default 229.54
     alpha: 0.52         # in (0, 1); default 0.52
     beta: 1.01          # > 1; default 1.01
-    eps: 1.0e-4         # joint units, floor of |e| in |e|^(α−1); default 1e-4
+    eps: 1.0e-4         # > 0; joint units, floor of |e| in |e|^(α−1); default 1e-4
     w_law: paper        # paper | uniform; default paper
     # use_bias and gamma are tuned, not the paper's (it gives no RBF settings): found with
     # `umac-ctrl simulate` on the untouched reference plant, full 26-s cycle at κ = 1 and
@@ -66,21 +67,20 @@ controller:                  # required
     # the largest γ whose loop stays regular: from γ ≈ 2000 the 1-ms adaptive loop chatters,
     # MASSE then moves by 1–3 % under a 1e-12 m change of the initial state (and under
     # step halving), and from γ ≈ 5000 (or width ≥ 2) the late-cycle error grows.
-    use_bias: true      # false: the RBF learns F = f + D; true: the RBF learns D only; default false
+    use_bias: true      # true | false; false: the RBF learns F = f + D; true: the RBF learns D only; default false
     adapt: gradient     # gradient | paper; default gradient
-    gamma: 1000.0       # adaptation gain γ (unused for adapt: paper); default 500
-    leakage: 0.0        # σ-modification, >= 0; default 0
-    w_max: 1.0e4        # projection bound on ‖Ŵ_i‖; default 1e4
-    width: 1.0          # Gaussian width b; default 1
-    # centres: (m, 2) node centres in the scaled input space; null = (ξ, ξ), ξ ∈ {−1, −½, 0, ½, 1}
-    centres: null
-    # q_center / q_span / v_span: RBF input scaling per joint (joint units, joint units/s; spans
-    # > 0); null = from machine.joints (centre and half-range of limits, max_velocity)
-    q_center: null
-    q_span: null
-    v_span: null
-    w0: null            # initial weights, one row of m (one per centre) per joint; null = zeros
-  # pd: kp (1/s²), kd (1/s)
+    gamma: 1000.0       # > 0; adaptation gain γ (unused for adapt: paper); default 500
+    leakage: 0.0        # >= 0; σ-modification; default 0
+    w_max: 1.0e4        # > 0; projection bound on ‖Ŵ_i‖; default 1e4
+    width: 1.0          # > 0, per joint; Gaussian width b; default 1
+    centres: null       # (m, 2) matrix: node centres in the scaled input space; null = (ξ, ξ), ξ ∈ {−1, −½, 0, ½, 1}
+    # q_center / q_span / v_span: RBF input scaling per joint (joint units, joint units/s);
+    # null = from machine.joints (centre and half-range of limits, max_velocity)
+    q_center: null      # finite; default: middle of machine.joints[i].limits
+    q_span: null        # > 0; default: half the range of the limits
+    v_span: null        # > 0; default: machine.joints[i].max_velocity
+    w0: null            # (n, m) matrix: initial weights, one row of m (one per centre) per joint; null = zeros
+  # pd: kp > 0 (K_p, 1/s²); kd > 0 (K_d, 1/s)
   pd: {kp: 100.0, kd: 20.0}
 
 trajectory:                  # required
@@ -135,6 +135,7 @@ logging:                     # required
   queue_size: 8192      # samples buffered between loop and writer process, >= 16; overflow is counted; default 8192
   flush_interval_s: 0.5 # s, (0, 1]: writer flushes at least this often (a crash loses at most this); default 0.5
   chunk_size: 1048576   # bytes per MCAP chunk (zstd), >= 1024; default 1048576
+  live: false           # serve the log's channels live to Foxglove (--live): false, true (127.0.0.1:8765) or [HOST:]PORT; loopback unless a host is given (another host: a warning); needs '.[live]'; default false
 
 plant:                       # required for target emulator; optional (unused) for target umac
   # The reference plant of PLANT.md (emulator and simulate only). Vary it for robustness
@@ -167,3 +168,13 @@ plant:                       # required for target emulator; optional (unused) f
   servo_hz: 2258.6              # Hz, 100..20000: emulator servo clock (I10 follows from it)
   command_latency_us: 0.0       # µs, >= 0: emulator: extra delay before a reply; default 0
   command_jitter_us: 0.0        # µs, >= 0: emulator: jitter of that delay; default 0
+  # What makes the two sides differ (config/asymmetric.yaml is the study case). Every default
+  # leaves them identical: the symmetric plant of PLANT.md, bit for bit. Per side = a scalar
+  # (both sides) or [left, right]. The whole section and each key may be left out.
+  asymmetry:
+    com_offset: 0.0             # m, |.| < rod_length/2: car body's centre of mass off the middle of the rod, + towards the left side; each side's half car body (mass and inertia) × 1 ± 2·com_offset/rod_length; default 0
+    rod_length: 2.0             # m, > 0: distance between the two sides' P points along the rod (the lever of com_offset); default 2
+    friction_scale: 1.0         # > 0, per side: × every friction coefficient of that side's joints; default 1
+    drive_gain: 1.0             # > 0, per side: force the side's drive trains deliver per unit of commanded force (amplifier gain mismatch); default 1
+    disturbance_phase: 0.0      # rad, per side: added to the phase of every disturbance sine of that side (π/2: a quarter period); default 0
+    noise_streams: shared       # shared | per_side: the noise of all six joints from the plant's generator, or each side's from its own generator derived from seed; default shared

@@ -35,35 +35,38 @@ machine:                     # required
 
 controller:                  # required
   # name (required): iftstsmc | ftstsmc | ftstsmc1 | ftsmc | pd
-  # The gain sets are make_controller's keyword arguments (CONTROL.md). Each gain is a scalar
-  # or a list of 3 (one per joint of a side, for both sides) or 6 (one per joint). A gain set
-  # or gain that is left out or null takes the law's default (the paper's gains, CONTROL.md).
-  # Rules: every k, c, lam, eta, ks, kp, kd, eps, gamma (adaptation), w_max, width > 0;
-  # rho, leakage >= 0; alpha and ftsmc's gamma in (0, 1); ftstsmc beta > 1; iftstsmc beta >= 1.
+  # The gain sets are make_controller's keyword arguments; each law's PARAMS declares them
+  # (docs/CONTROL.md, "Parameters"). Each gain is a scalar or a list of 3 (one per joint of a
+  # side, for both sides) or 6 (one per joint). A gain set or gain that is left out or null
+  # takes the law's default (the paper's gains). Rules:
+  # ftsmc: lam > 0; gamma in (0, 1); eta >= 0; ks > 0; eps > 0
+  # ftstsmc: k1, k2, k3, k4 > 0; rho >= 0; alpha in (0, 1); beta > 1; eps > 0; w_law paper | uniform
+  # ftstsmc1: c, k1, k2, k3, k4 > 0
+  # pd: kp, kd > 0
   name: iftstsmc
   ftsmc:    {lam: 1.0, gamma: 0.66, eta: 2.0, ks: 10.0, eps: 1.0e-4}
   ftstsmc:  {k1: 1.80, k2: 1.90, k3: 18.70, k4: 6.40, rho: 2.00, alpha: 0.66, beta: 2.00, eps: 1.0e-4, w_law: paper}
   ftstsmc1: {c: 5.0, k1: 1.80, k2: 1.90, k3: 18.70, k4: 6.40}
   iftstsmc:
-    k1: 3.00            # default 3.00
-    k2: 2.30            # default 2.30
-    k3: 56.69           # default 56.69
-    k4: 229.54          # default 229.54
-    alpha: 0.52         # default 0.52, in (0, 1)
-    beta: 1.01          # default 1.01, > 1
-    eps: 1.0e-4         # joint units; floor of |e| in |e|^(α−1); default 1e-4
+    k1: 3.00            # > 0; default 3.00
+    k2: 2.30            # > 0; default 2.30
+    k3: 56.69           # > 0; default 56.69
+    k4: 229.54          # > 0; default 229.54
+    alpha: 0.52         # in (0, 1); default 0.52
+    beta: 1.01          # > 1; default 1.01
+    eps: 1.0e-4         # > 0; joint units; floor of |e| in |e|^(α−1); default 1e-4
     w_law: paper        # paper | uniform; default paper
-    use_bias: false     # false: the RBF learns F = f + D; true: the RBF learns D only; default false
+    use_bias: false     # true | false; false: the RBF learns F = f + D; true: the RBF learns D only; default false
     adapt: gradient     # gradient | paper; default gradient
-    gamma: 500.0        # adaptation gain γ (unused for adapt: paper); default 500
-    leakage: 0.0        # σ-modification, >= 0; default 0
-    w_max: 1.0e4        # projection bound on ‖Ŵ_i‖; default 1e4
-    width: 1.0          # Gaussian width b; default 1
-    centres: null       # (m, 2) node centres in the scaled input space; null = (ξ, ξ), ξ ∈ {−1, −½, 0, ½, 1}
-    q_center: null      # per joint, joint units; null = middle of machine.joints[i].limits
-    q_span: null        # per joint, > 0, joint units; null = half the range of the limits
-    v_span: null        # per joint, > 0, joint units/s; null = machine.joints[i].max_velocity
-    w0: null            # initial weights, one row of m per joint; null = zeros
+    gamma: 500.0        # > 0; adaptation gain γ (unused for adapt: paper); default 500
+    leakage: 0.0        # >= 0; σ-modification; default 0
+    w_max: 1.0e4        # > 0; projection bound on ‖Ŵ_i‖; default 1e4
+    width: 1.0          # > 0, per joint; Gaussian width b; default 1
+    centres: null       # (m, 2) matrix: node centres in the scaled input space; null = (ξ, ξ), ξ ∈ {−1, −½, 0, ½, 1}
+    q_center: null      # finite, per joint, joint units; null = middle of machine.joints[i].limits
+    q_span: null        # > 0, per joint, joint units; null = half the range of the limits
+    v_span: null        # > 0, per joint, joint units/s; null = machine.joints[i].max_velocity
+    w0: null            # (n, m) matrix: initial weights, one row of m per joint; null = zeros
   pd: {kp: 100.0, kd: 20.0}
 
 trajectory:                  # required
@@ -113,3 +116,4 @@ logging:                     # required
   queue_size: 8192           # samples buffered between loop and writer process, >= 16; overflow is counted; default 8192
   flush_interval_s: 0.5      # s, (0, 1]: the writer flushes at least this often; default 0.5
   chunk_size: 1048576        # bytes per MCAP chunk (zstd), >= 1024; default 1048576
+  live: false                # serve the log's channels live to Foxglove (--live): false, true (127.0.0.1:8765) or [HOST:]PORT; loopback unless a host is given (another host: a warning); needs '.[live]'; default false

@@ -2,7 +2,8 @@
 
 ``load_config(path)`` returns a ``Config`` whose attribute path is the YAML key path
 (``cfg.controller.iftstsmc.k1``, ``cfg.machine.joints[2].motor``). Each key's rule and, where
-a key may be omitted, its default live once, in the field declarations below; the YAML files'
+a key may be omitted, its default live once, in the field declarations below (the
+``controller.<law>`` sections are generated from each law's ``PARAMS``); the YAML files'
 comments repeat them. Every problem in a file is reported in one ``ConfigError``, one line
 each: ``FILE: dotted.key: expected …, got …``.
 
@@ -22,13 +23,17 @@ import itertools
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import yaml
 
 from umac_ctrl.control import CONTROLLERS as _LAWS
+from umac_ctrl.control.gains import RULES, Param
 from umac_ctrl.errors import ConfigError, UsageError
+from umac_ctrl.logs.live_address import DEFAULT_PORT as DEFAULT_LIVE_PORT
+from umac_ctrl.logs.live_address import EXPECTED as LIVE_EXPECTED
+from umac_ctrl.logs.live_address import LiveAddress, parse_live
 from umac_ctrl.pmac.errors import TransportUrlError
 from umac_ctrl.pmac.urls import URL_FORMS, Endpoint, parse_url
 from umac_ctrl.validation import (
@@ -50,7 +55,9 @@ from umac_ctrl.validation import (
     number,
     optional,
     per_joint,
+    per_side,
     positive,
+    rows,
     section,
     show,
     text,
@@ -58,8 +65,8 @@ from umac_ctrl.validation import (
 )
 
 CONTROLLERS = tuple(_LAWS)
-#: Node count of the default RBF centres (CONTROL.md), needed to check a w0 given without centres.
-DEFAULT_RBF_NODES = 5
+#: The shortest watchdog timeout allowed, in loop periods (see _check_document).
+WATCHDOG_PERIODS = 3
 #: The joint kinds the electro-coating cycle drives, per side (PLANT.md).
 CYCLE_SIDE = ("slider", "slider", "wheel")
 
@@ -145,127 +152,88 @@ class Machine:
 
 
 # =========================================================================== controller
-
-_k = positive()
-_eps = positive(why="the |e| floor of CONTROL.md")
-_alpha = number(0, 1, lo_open=True, hi_open=True, why="CONTROL.md: 0 < alpha < 1")
-_w_law = choice("paper", "uniform")
+# Each law's PARAMS (control/gains.py) is the only declaration of its gains: the sections here
+# are generated from it, so that a law added to the registry has its section with no edit here.
 
 
-def _gain(check: Checker) -> Any:
-    """A gain key: scalar or per-joint list; omitted/null means the law's default."""
-    return key(optional(per_joint(check, expand=False)), default=None)
+class _GainSet:
+    """Base of the generated gain sections: frozen dataclasses, every key optional (null = the
+    law's default). They are not module attributes, so they pickle by law name."""
+
+    law: ClassVar[str]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _gain_set, (self.law, {f.name: getattr(self, f.name) for f in yaml_fields(self)})
 
 
-def _setting(check: Checker) -> Any:
-    """A non-gain controller key; omitted/null means the law's default."""
-    return key(optional(check), default=None)
+def _gain_set(law: str, values: dict[str, Any]) -> _GainSet:
+    return GAINS[law](**values)
 
 
-@dataclass(frozen=True)
-class FtsmcGains:
-    """Classical finite-time SMC (CONTROL.md); null = the law's default."""
-
-    lam: float | tuple[float, ...] | None = _gain(_k)
-    gamma: float | tuple[float, ...] | None = _gain(
-        number(0, 1, lo_open=True, hi_open=True, why="CONTROL.md: 0 < gamma < 1"))
-    eta: float | tuple[float, ...] | None = _gain(_k)
-    ks: float | tuple[float, ...] | None = _gain(_k)
-    eps: float | tuple[float, ...] | None = _gain(_eps)
+_VALUE_TYPES = {
+    "vector": float | tuple[float, ...] | None,
+    "choice": str | None,
+    "flag": bool | None,
+    "matrix": tuple[tuple[float, ...], ...] | None,
+}
 
 
-@dataclass(frozen=True)
-class FtstsmcGains:
-    """FTSTSMC, paper eqs. (7), (11), (12); null = the law's default."""
-
-    k1: float | tuple[float, ...] | None = _gain(_k)
-    k2: float | tuple[float, ...] | None = _gain(_k)
-    k3: float | tuple[float, ...] | None = _gain(_k)
-    k4: float | tuple[float, ...] | None = _gain(_k)
-    rho: float | tuple[float, ...] | None = _gain(non_negative())
-    alpha: float | tuple[float, ...] | None = _gain(_alpha)
-    beta: float | tuple[float, ...] | None = _gain(
-        number(1, lo_open=True, why="CONTROL.md: beta > 1 for fixed-time sliding"))
-    eps: float | tuple[float, ...] | None = _gain(_eps)
-    w_law: str | None = _setting(_w_law)
-
-
-@dataclass(frozen=True)
-class Ftstsmc1Gains:
-    """FTSTSMC-1, linear surface with a fixed-time reaching law; null = the law's default."""
-
-    c: float | tuple[float, ...] | None = _gain(_k)
-    k1: float | tuple[float, ...] | None = _gain(_k)
-    k2: float | tuple[float, ...] | None = _gain(_k)
-    k3: float | tuple[float, ...] | None = _gain(_k)
-    k4: float | tuple[float, ...] | None = _gain(_k)
+def _gain_check(name: str, spec: Param) -> Checker:
+    """The YAML check of one parameter: a vector is a scalar or per-joint list (kept a scalar:
+    make_controller broadcasts it) under its rule; a matrix's shape is checked by
+    _check_matrices once every key is valid."""
+    if spec.kind == "vector":
+        rule = RULES[spec.rule]
+        return per_joint(number(rule.lo, rule.hi, lo_open=rule.lo_open, hi_open=rule.hi_open,
+                                why=rule.why.format(name=name)), expand=False)
+    if spec.kind == "choice":
+        return choice(*spec.rule)
+    if spec.kind == "flag":
+        return flag
+    return rows(_finite)
 
 
-def _centre(value: Any, path: str, ctx: Context) -> tuple[float, float]:
-    if not isinstance(value, list) or len(value) != 2:
-        fail(_centre.expected, value)
-    return list_of(_finite, min_len=2, max_len=2)(value, path, ctx)
+def _check_matrices(gains: _GainSet, path: str, ctx: Context) -> None:
+    """Each matrix parameter's shape check (its Param.check), in PARAMS order; a later matrix
+    may be sized by an earlier one (given or default), so checking stops at the first misfit."""
+    sizes: dict[str, int] = {}
+    for name, spec in _LAWS[gains.law].PARAMS.items():
+        if spec.kind != "matrix":
+            continue
+        given = getattr(gains, name)
+        if given is not None:
+            problems = spec.check([list(row) for row in given], ctx.n_joints, sizes)
+            for p in problems:
+                ctx.add(join(path, name) + p.where, f"expected {p.expected}, got {show(p.got)}")
+            if problems:
+                return
+        value = spec.default if given is None else given
+        if value is not None:
+            sizes[name] = len(value)
 
 
-_centre.expected = "a centre [z_q, z_v] of 2 numbers"
+def _gain_section(law: str) -> type[_GainSet]:
+    cls = _LAWS[law]
+    fields = [(name, _VALUE_TYPES[spec.kind], key(optional(_gain_check(name, spec)), default=None))
+              for name, spec in cls.PARAMS.items()]
+    doc = f"The {law} gains of {cls.__module__}.PARAMS (docs/CONTROL.md); null = the law's default."
+    return dataclasses.make_dataclass(f"{cls.__name__}Gains", fields, bases=(_GainSet,),
+                                      frozen=True, namespace={"law": law, "__doc__": doc,
+                                                              "__module__": __name__})
 
 
-@dataclass(frozen=True)
-class IftstsmcGains:
-    """IFTSTSMC, paper eqs. (17), (18) and section 3.2; null = the law's default."""
+#: law name -> its config section (cfg.controller.<law>), generated from the law's PARAMS.
+GAINS: dict[str, type[_GainSet]] = {law: _gain_section(law) for law in CONTROLLERS}
 
-    k1: float | tuple[float, ...] | None = _gain(_k)
-    k2: float | tuple[float, ...] | None = _gain(_k)
-    k3: float | tuple[float, ...] | None = _gain(_k)
-    k4: float | tuple[float, ...] | None = _gain(_k)
-    alpha: float | tuple[float, ...] | None = _gain(_alpha)
-    beta: float | tuple[float, ...] | None = _gain(
-        number(1, lo_open=True, why="CONTROL.md: beta > 1 for fixed-time sliding"))
-    eps: float | tuple[float, ...] | None = _gain(_eps)
-    w_law: str | None = _setting(_w_law)
-    use_bias: bool | None = _setting(flag)
-    adapt: str | None = _setting(choice("gradient", "paper"))
-    gamma: float | tuple[float, ...] | None = _gain(positive(why="adaptation gain"))
-    leakage: float | tuple[float, ...] | None = _gain(non_negative(why="sigma-modification"))
-    w_max: float | tuple[float, ...] | None = _gain(positive(why="projection bound"))
-    width: float | None = _setting(positive(why="Gaussian width b"))
-    centres: tuple[tuple[float, float], ...] | None = _setting(list_of(_centre))
-    q_center: tuple[float, ...] | None = _setting(per_joint(_finite, expand=True))
-    q_span: tuple[float, ...] | None = _setting(per_joint(positive(), expand=True))
-    v_span: tuple[float, ...] | None = _setting(per_joint(positive(), expand=True))
-    w0: tuple[tuple[float, ...], ...] | None = _setting(list_of(list_of(_finite)))
-
-
-def _check_iftstsmc(gains: IftstsmcGains, path: str, ctx: Context) -> None:
-    if gains.w0 is None:
-        return
-    n, m = ctx.n_joints, len(gains.centres) if gains.centres is not None else DEFAULT_RBF_NODES
-    if len(gains.w0) != n:
-        ctx.add(join(path, "w0"), f"expected {n} rows (one per joint), got {len(gains.w0)}")
-    for i, row in enumerate(gains.w0):
-        if len(row) != m:
-            ctx.add(f"{join(path, 'w0')}[{i}]",
-                    f"expected {m} weights (one per RBF centre), got {len(row)}")
-
-
-@dataclass(frozen=True)
-class PdGains:
-    """Computed-torque PD; null = the law's default."""
-
-    kp: float | tuple[float, ...] | None = _gain(_k)
-    kd: float | tuple[float, ...] | None = _gain(_k)
-
-
-@dataclass(frozen=True)
-class Controller:
-    """Which law runs, and the gain set of every law (make_controller keyword arguments)."""
-
-    name: str = key(choice(*CONTROLLERS))
-    ftsmc: FtsmcGains = key(section(FtsmcGains), default={})
-    ftstsmc: FtstsmcGains = key(section(FtstsmcGains), default={})
-    ftstsmc1: Ftstsmc1Gains = key(section(Ftstsmc1Gains), default={})
-    iftstsmc: IftstsmcGains = key(section(IftstsmcGains, post=_check_iftstsmc), default={})
-    pd: PdGains = key(section(PdGains), default={})
+Controller = dataclasses.make_dataclass(
+    "Controller",
+    [("name", str, key(choice(*CONTROLLERS))),
+     *((law, section_cls, key(section(section_cls, post=_check_matrices), default={}))
+       for law, section_cls in GAINS.items())],
+    frozen=True,
+    namespace={"__module__": __name__, "__doc__": "Which law runs, and the gain set of every law "
+               "(make_controller keyword arguments)."},
+)
 
 
 # =========================================================================== trajectory
@@ -416,6 +384,18 @@ def _dir(value: Any, path: str, ctx: Context) -> Path:
 _dir.expected = "a directory path"
 
 
+def _live(value: Any, path: str, ctx: Context) -> LiveAddress | None:
+    if value is None or value is False:
+        return None
+    try:
+        return parse_live(value)
+    except ValueError:
+        fail(_live.expected, value)
+
+
+_live.expected = f"false, true (port {DEFAULT_LIVE_PORT} on loopback) or {LIVE_EXPECTED}"
+
+
 @dataclass(frozen=True)
 class Logging:
     """The MCAP run log."""
@@ -426,6 +406,8 @@ class Logging:
     flush_interval_s: float = key(
         number(0, 1, lo_open=True, why="a crash may lose at most one second"), default=0.5)
     chunk_size: int = key(integer(1024), default=1048576)
+    # Serve the logged channels live over the Foxglove WebSocket protocol (None: off).
+    live: LiveAddress | None = key(_live, default=False)
 
 
 # =========================================================================== plant
@@ -516,6 +498,29 @@ class Encoders:
     bits: int = key(integer(1, 32))
 
 
+_side_scale = per_side(positive())
+
+
+@dataclass(frozen=True)
+class Asymmetry:
+    """What makes the two sides differ; every default keeps the paper's symmetric plant."""
+
+    com_offset: float = key(_finite, default=0.0)  # m, towards the left side (+)
+    rod_length: float = key(positive(), default=2.0)  # m between the two P points
+    friction_scale: tuple[float, float] = key(_side_scale, default=1.0)
+    drive_gain: tuple[float, float] = key(_side_scale, default=1.0)
+    disturbance_phase: tuple[float, float] = key(per_side(_finite), default=0.0)  # rad
+    noise_streams: str = key(choice("shared", "per_side"), default="shared")
+
+
+def _check_asymmetry(asym: Asymmetry, path: str, ctx: Context) -> None:
+    # The lever rule gives the left side 1 + 2·offset/rod_length of its half car body.
+    if not abs(asym.com_offset) < 0.5 * asym.rod_length:
+        ctx.add(join(path, "com_offset"),
+                f"expected |com_offset| < rod_length / 2 ({0.5 * asym.rod_length:g}, so that "
+                f"each side carries part of the car body), got {asym.com_offset:g}")
+
+
 @dataclass(frozen=True)
 class Plant:
     """The emulated reference plant (PLANT.md); emulator and simulate only."""
@@ -532,6 +537,7 @@ class Plant:
     servo_hz: float = key(number(100, 20000))
     command_latency_us: float = key(non_negative(), default=0.0)
     command_jitter_us: float = key(non_negative(), default=0.0)
+    asymmetry: Asymmetry = key(section(Asymmetry, post=_check_asymmetry), default={})
 
 
 # =========================================================================== the document
@@ -565,6 +571,15 @@ def _check_document(cfg: Config, path: str, ctx: Context) -> None:
     if cfg.trajectory.kind == "electrocoating" and kinds != CYCLE_SIDE * 2:
         ctx.add("trajectory.kind", "expected csv unless machine.joints are "
                 f"{'/'.join(CYCLE_SIDE * 2)} (the electro-coating cycle's), got electrocoating")
+    # The watchdog PLC kills the motors when the heartbeat is older than its timeout: a timeout
+    # of fewer than WATCHDOG_PERIODS loop periods trips on the first late cycle (or on every
+    # cycle, at a serial link's rates), and the run aborts with motors_killed.
+    shortest_ms = WATCHDOG_PERIODS * 1e3 / cfg.loop.rate_hz
+    if cfg.safety.download_watchdog and cfg.safety.watchdog_timeout_ms < shortest_ms:
+        ctx.add("safety.watchdog_timeout_ms",
+                f"expected at least {WATCHDOG_PERIODS} loop periods "
+                f"({shortest_ms:g} ms at loop.rate_hz {cfg.loop.rate_hz:g}), "
+                f"got {cfg.safety.watchdog_timeout_ms:g}")
     limits = cfg.safety.max_initial_error
     for i, (e0, limit) in enumerate(zip(cfg.trajectory.initial_error, limits, strict=True)):
         if abs(e0) > limit:

@@ -288,6 +288,27 @@ def _lengths(lengths: Sequence[int]) -> str:
     return f"{lengths[0]} (one per joint of a side, for both sides) or {lengths[1]} (one per joint)"
 
 
+def per_side(inner: Checker) -> Checker:
+    """One value per side of the machine: a scalar (both sides) or a list ``[left, right]``;
+    returns the pair as a tuple."""
+    expected = f"{expectation(inner)}, or a list [left, right] of them"
+
+    def check(value: Any, path: str, ctx: Context) -> tuple[Any, Any]:
+        if not isinstance(value, list):
+            try:
+                one = inner(value, path, ctx)
+            except Invalid:
+                fail(expected, value)
+            return one, one
+        if len(value) != 2:
+            fail(expected, value)
+        left, right = _items(value, inner, path, ctx)
+        return left, right
+
+    check.expected = expected
+    return check
+
+
 def list_of(inner: Checker, *, min_len: int = 1, max_len: int | None = None) -> Checker:
     """A list whose items all pass ``inner``; returns a tuple."""
     if max_len is None:
@@ -322,6 +343,27 @@ def interval(inner: Checker, what: str = "[min, max]") -> Checker:
         return lo, hi
 
     check.expected = f"a list {expected}"
+    return check
+
+
+def rows(inner: Checker) -> Checker:
+    """A matrix: a non-empty list of rows, each a non-empty list of items that pass ``inner``;
+    returns a tuple of tuples (row lengths are the caller's to check)."""
+    item = expectation(inner).removeprefix("a ")
+    row_expected = f"a row (a non-empty list of {item}s)"
+    expected = f"a non-empty list of rows, each a list of {item}s"
+
+    def one_row(value: Any, path: str, ctx: Context) -> tuple:
+        if not isinstance(value, list) or not value:
+            fail(row_expected, value)
+        return _items(value, inner, path, ctx)
+
+    def check(value: Any, path: str, ctx: Context) -> tuple[tuple, ...]:
+        if not isinstance(value, list) or not value:
+            fail(expected, value)
+        return _items(value, one_row, path, ctx)
+
+    check.expected = expected
     return check
 
 

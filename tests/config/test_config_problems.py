@@ -62,7 +62,7 @@ EMULATOR_CASES = {
         {"plant": DELETE},
         "plant: missing required key for target emulator, expected a mapping with keys seed, "
         "uncertainty_scale, coupling, friction, disturbance, bath, model_error, drives, "
-        "encoders, servo_hz, command_latency_us, command_jitter_us"),
+        "encoders, servo_hz, command_latency_us, command_jitter_us, asymmetry"),
     "section not a mapping": (
         {"loop": [1, 2]},
         "loop: expected a mapping with keys rate_hz, spin_us, realtime, got a list of 2 items"),
@@ -75,7 +75,7 @@ EMULATOR_CASES = {
     "non-string key": (
         {"logging.7": 1},
         "logging.7: unknown key, expected one of enabled, dir, queue_size, flush_interval_s, "
-        "chunk_size"),
+        "chunk_size, live"),
     "url without port": (
         {"transport.url": "tcp://pmac"}, "transport.url: expected tcp://host:port, got 'tcp://pmac'"),
     "url port out of range": (

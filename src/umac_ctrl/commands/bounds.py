@@ -14,14 +14,14 @@ from typing import Any
 
 from umac_ctrl.config import controller_kwargs, default_config_path, load_config
 from umac_ctrl.control import CONTROLLERS, IdentityModel, make_controller
-from umac_ctrl.control.bounds import NOT_APPLICABLE, fixed_time_report
+from umac_ctrl.control.bounds import APPLIES, NOT_APPLICABLE, fixed_time_report
 from umac_ctrl.errors import UsageError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``bounds``."""
     parser.add_argument("--controller", metavar="NAME", choices=list(CONTROLLERS),
-                        help="ftstsmc | iftstsmc | ftstsmc1 (default: the config's controller)")
+                        help=f"{' | '.join(APPLIES)} (default: the config's controller)")
     parser.add_argument("--config", metavar="F", help="config file (default: the emulator config)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--lambda-t1", type=float, metavar="X",

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from umac_ctrl.control.gains import RULES
+from umac_ctrl.control.registry import CONTROLLERS
 from umac_ctrl.control.supertwist import super_twisting
 
 #: The two printings of B₃₃: eq. (13) (Theorem 1) and eq. (19) (Theorem 2).
@@ -64,10 +66,12 @@ def _gauss_legendre(f, a: float, b: float) -> float:
 
 
 def _check_exponents(alpha: float, beta: float) -> None:
-    if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
-    if not beta > 1.0:
-        raise ValueError(f"beta must be > 1, got {beta!r}")
+    """α and β under the rules the fixed-time surface's PARAMS give them (FTSTSMC's, which
+    IFTSTSMC shares)."""
+    for name, x in (("alpha", alpha), ("beta", beta)):
+        rule = RULES[CONTROLLERS["ftstsmc"].PARAMS[name].rule]
+        if not rule.holds(x):
+            raise ValueError(f"{name} must be {rule.text}, got {x!r}")
 
 
 def sliding_time(e0: float, alpha: float, beta: float) -> float:
@@ -153,6 +157,10 @@ def reaching_time(s0: float, k1: float, k2: float, k3: float, k4: float, *,
 E0_GRID = (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0)
 S0_GRID = (0.01, 0.1, 1.0, 10.0, 100.0, 1000.0)
 
+#: The gains the figures read, by their PARAMS names: the super-twisting gains and the
+#: surface's, c (linear) or α, β (fixed-time); each law's are those of these it declares.
+ANALYSIS_GAINS = ("c", "k1", "k2", "k3", "k4", "alpha", "beta")
+
 #: The laws the fixed-time analysis applies to, and why the others are left out.
 APPLIES = ("ftstsmc", "iftstsmc", "ftstsmc1")
 NOT_APPLICABLE = {
@@ -188,8 +196,7 @@ def fixed_time_report(name: str, gains: dict, n: int, *, e0_grid=E0_GRID, s0_gri
                          f"{NOT_APPLICABLE[name]}")
     if name not in APPLIES:
         raise ValueError(f"unknown controller {name!r}; bounds apply to {', '.join(APPLIES)}")
-    keys = ("c", "k1", "k2", "k3", "k4") if name == "ftstsmc1" else \
-        ("k1", "k2", "k3", "k4", "alpha", "beta")
+    keys = tuple(k for k in ANALYSIS_GAINS if k in CONTROLLERS[name].PARAMS)
     columns = [_per_joint(gains, k, n) for k in keys]
     groups: dict[tuple, list[int]] = {}
     for j, row in enumerate(zip(*columns, strict=True)):
@@ -211,7 +218,7 @@ def fixed_time_report(name: str, gains: dict, n: int, *, e0_grid=E0_GRID, s0_gri
                 if lam_t1 is not None and lam_t2 is not None:
                     lyap["eq16"]["bound"] = eq16_bound(b, lam_t1, lam_t2)
             entry["lyapunov"].append(lyap)
-        if name == "ftstsmc1":
+        if "alpha" not in g:  # a linear surface: asymptotic sliding, no fixed-time figures
             entry["sliding"] = None
         else:
             al, be = g["alpha"], g["beta"]

@@ -24,11 +24,11 @@ class Ftsmc(Controller):
 
     name = "ftsmc"
     PARAMS: ClassVar[dict[str, g.Param]] = {
-        "lam": g.vector(1.0, "positive"),
-        "gamma": g.vector(0.66, "unit"),
-        "eta": g.vector(2.0, "nonnegative"),
-        "ks": g.vector(10.0, "positive"),
-        "eps": g.vector(1e-4, "positive"),
+        "lam": g.vector(1.0, "positive", "surface gain λ"),
+        "gamma": g.vector(0.66, "unit", "surface exponent γ"),
+        "eta": g.vector(2.0, "nonnegative", "switching gain η"),
+        "ks": g.vector(10.0, "positive", "proportional reaching gain k_s"),
+        "eps": g.vector(1e-4, "positive", "floor ε of |e| (joint units)"),
     }
 
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:

@@ -11,6 +11,7 @@ from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.supertwist import TwistingController, fixed_time_surface, super_twisting
 
 W_LAWS = ("paper", "uniform")
+W_LAW_DOC = "form of ẇ: sig^½, sig^{3/2} (paper) or sign, sig² (uniform)"
 
 
 def ftstsmc_joint(e, de, ddq, k1, k2, k3, k4, rho, alpha, beta, eps, uniform: bool,
@@ -32,15 +33,15 @@ class Ftstsmc(TwistingController):
 
     name = "ftstsmc"
     PARAMS: ClassVar[dict[str, g.Param]] = {
-        "k1": g.vector(1.80, "positive"),
-        "k2": g.vector(1.90, "positive"),
-        "k3": g.vector(18.70, "positive"),
-        "k4": g.vector(6.40, "positive"),
-        "rho": g.vector(2.00, "nonnegative"),
-        "alpha": g.vector(0.66, "unit"),
-        "beta": g.vector(2.00, "above_one"),
-        "eps": g.vector(1e-4, "positive"),
-        "w_law": g.choice("paper", W_LAWS),
+        "k1": g.vector(1.80, "positive", "super-twisting gain k1"),
+        "k2": g.vector(1.90, "positive", "super-twisting gain k2"),
+        "k3": g.vector(18.70, "positive", "super-twisting gain k3"),
+        "k4": g.vector(6.40, "positive", "super-twisting gain k4"),
+        "rho": g.vector(2.00, "nonnegative", "switching gain ρ"),
+        "alpha": g.vector(0.66, "unit", "surface exponent α"),
+        "beta": g.vector(2.00, "above_one", "surface exponent β"),
+        "eps": g.vector(1e-4, "positive", "floor ε of |e| (joint units)"),
+        "w_law": g.choice("paper", W_LAWS, W_LAW_DOC),
     }
 
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:

@@ -28,11 +28,11 @@ class Ftstsmc1(TwistingController):
 
     name = "ftstsmc1"
     PARAMS: ClassVar[dict[str, g.Param]] = {
-        "c": g.vector(5.0, "positive"),
-        "k1": g.vector(1.80, "positive"),
-        "k2": g.vector(1.90, "positive"),
-        "k3": g.vector(18.70, "positive"),
-        "k4": g.vector(6.40, "positive"),
+        "c": g.vector(5.0, "positive", "linear surface slope c (1/s)"),
+        "k1": g.vector(1.80, "positive", "super-twisting gain k1"),
+        "k2": g.vector(1.90, "positive", "super-twisting gain k2"),
+        "k3": g.vector(18.70, "positive", "super-twisting gain k3"),
+        "k4": g.vector(6.40, "positive", "super-twisting gain k4"),
     }
 
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:

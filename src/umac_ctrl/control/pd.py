@@ -20,8 +20,8 @@ class Pd(Controller):
 
     name = "pd"
     PARAMS: ClassVar[dict[str, g.Param]] = {
-        "kp": g.vector(100.0, "positive"),
-        "kd": g.vector(20.0, "positive"),
+        "kp": g.vector(100.0, "positive", "proportional gain K_p (1/s²)"),
+        "kd": g.vector(20.0, "positive", "derivative gain K_d (1/s)"),
     }
 
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:

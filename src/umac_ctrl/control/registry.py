@@ -12,7 +12,8 @@ from umac_ctrl.control.iftstsmc import Iftstsmc
 from umac_ctrl.control.model import DynamicsModel
 from umac_ctrl.control.pd import Pd
 
-#: name -> class, in the column order of the paper's Table I, then the PD baseline.
+#: name -> class, in the column order of the paper's Table I, then the PD baseline. A new law is
+#: its module plus one entry here: its config section, checks and tests follow from its PARAMS.
 CONTROLLERS: dict[str, type[Controller]] = {
     cls.name: cls for cls in (Ftsmc, Ftstsmc1, Ftstsmc, Iftstsmc, Pd)
 }
@@ -22,7 +23,7 @@ def make_controller(name: str, n_joints: int, model: DynamicsModel, dt: float,
                     **gains: Any) -> Controller:
     """Build controller ``name`` for ``n_joints`` joints with the nominal ``model``, period ``dt``.
 
-    ``gains`` are the CONTROL.md parameter names of that controller (scalars or (n,) arrays);
+    ``gains`` are named as in that law's ``PARAMS`` (docs/CONTROL.md; scalars or (n,) arrays);
     missing ones take the paper's defaults. Raises ValueError for an unknown name or gain, or
     an invalid value.
     """
