@@ -1,4 +1,5 @@
-"""``umac-ctrl replay LOG.mcap``: re-run the controller on a logged run and compare outputs."""
+"""``umac-ctrl replay LOG.mcap``: re-run the controller on a logged run and compare outputs;
+with ``--live``, play the log back to Foxglove instead (as ``umac-ctrl log serve``)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import numpy as np
 
 from umac_ctrl import __version__
 from umac_ctrl.cli import EXIT_FAILED, EXIT_OK
+from umac_ctrl.commands.log import add_live_arguments, serve
+from umac_ctrl.errors import UsageError
 from umac_ctrl.logs.reader import read_log
 from umac_ctrl.logs.replay import ReplayResult, replay
 from umac_ctrl.logs.runinfo import log_metrics, logged_config
@@ -22,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gains", type=Path, metavar="FILE",
                         help="YAML/JSON gain overrides (an open-loop counterfactual)")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    add_live_arguments(parser, default=None)  # --live: as `umac-ctrl log serve`, no replay
 
 
 def version_note(result: ReplayResult) -> str | None:
@@ -33,6 +37,14 @@ def version_note(result: ReplayResult) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.live is not None:
+        if args.controller or args.gains or args.json:
+            raise UsageError("--live plays the log as it is: it takes no --controller, "
+                             "--gains or --json")
+        return serve(args.log, args.live, args.speed)
+    if args.speed != 1.0:
+        raise UsageError("--speed is the pace of --live: without it, replay runs as fast as "
+                         "it can")
     log = read_log(args.log)
     result = replay(log, args.controller, args.gains)
     cfg = logged_config(log)

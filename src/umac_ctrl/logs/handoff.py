@@ -26,3 +26,4 @@ class WriterInit:
     producer_pid: int
     samples: RingSpec
     messages: RingSpec
+    live: tuple[str, int] | None = None  # host, port to serve the channels live on

@@ -5,6 +5,8 @@ is copied into a shared-memory ring that the writer process (``umac_ctrl.logs.wr
 into the MCAP file. Nothing here blocks or allocates per cycle; a full ring drops the row and
 counts it. The writer is a separate interpreter started with ``subprocess`` (never ``fork``:
 the loop process may already run threads), so an MCAP chunk close never holds the loop's GIL.
+With ``live`` the writer process also serves the log's channels to Foxglove clients; the
+loop's side does not change (``umac_ctrl.logs.writer``).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 from umac_ctrl.logs import schemas
 from umac_ctrl.logs.errors import LogError
 from umac_ctrl.logs.handoff import WriterInit
+from umac_ctrl.logs.live_address import LiveAddress
 from umac_ctrl.logs.ring import Ring
 from umac_ctrl.logs.sample import SampleLayout
 
@@ -63,8 +66,9 @@ class RunLogger:
 
     def __init__(self, *, path: Path, layout: SampleLayout, samples: Ring, messages: Ring,
                  process: subprocess.Popen, clock: Callable[[], float], start_ns: int,
-                 clock0: float) -> None:
+                 clock0: float, live_url: str | None = None) -> None:
         self.path = path
+        self.live_url = live_url  # ws:// URL the writer serves the channels on, or None
         self.layout = layout
         self._samples = samples
         self._messages = messages
@@ -81,14 +85,16 @@ class RunLogger:
               metadata: Mapping[str, str], attachments: Mapping[str, bytes] | None = None,
               queue_size: int = 8192, flush_interval_s: float = 0.5,
               chunk_size: int = 1 << 20, clock: Callable[[], float] = time.monotonic,
-              start_timeout_s: float = 30.0) -> RunLogger:
+              start_timeout_s: float = 30.0, live: LiveAddress | None = None) -> RunLogger:
         """Start the writer process on a new log at ``path`` and return the logger.
 
         ``metadata`` becomes the MCAP metadata record ``run`` (see ``umac_ctrl.logs.meta``
         for the keys replay and report read); ``attachments`` are stored as files (e.g. the
         downloaded PMAC programs). ``queue_size`` rows are buffered; the writer flushes at
         least every ``flush_interval_s``. ``clock`` (seconds) times events; rows carry their own
-        ``t_wall``, seconds since the run's start. Raises LogError if the log cannot be created.
+        ``t_wall``, seconds since the run's start. ``live``: where the writer also serves the
+        channels over the Foxglove WebSocket protocol (needs the SDK; port 0 picks a free one,
+        ``live_url`` says which). Raises LogError if the log cannot be created or served.
         """
         path = Path(path)
         if len(joint_names) != n_joints:
@@ -109,15 +115,17 @@ class RunLogger:
             metadata=dict(metadata), attachments=dict(attachments or {}), chunk_size=chunk_size,
             flush_interval_s=flush_interval_s, start_ns=start_ns,
             clock_name=getattr(clock, "__qualname__", repr(clock)), producer_pid=os.getpid(),
-            samples=samples.spec, messages=messages.spec)
+            samples=samples.spec, messages=messages.spec,
+            live=None if live is None else (live.host, live.port))
         try:
-            process = _spawn_writer(init, start_timeout_s)
+            process, live_url = _spawn_writer(init, start_timeout_s)
         except BaseException:
             samples.close()
             messages.close()
             raise
         return cls(path=path, layout=layout, samples=samples, messages=messages,
-                   process=process, clock=clock, start_ns=start_ns, clock0=clock0)
+                   process=process, clock=clock, start_ns=start_ns, clock0=clock0,
+                   live_url=live_url)
 
     # ---- the loop's per-cycle calls -------------------------------------------------------------
 
@@ -244,8 +252,9 @@ def _summary(summary: Mapping[str, Any] | None) -> dict[str, str]:
     return out
 
 
-def _spawn_writer(init: WriterInit, timeout_s: float) -> subprocess.Popen:
-    """Start ``python -m umac_ctrl.logs.writer``, send ``init``, wait for its ready line."""
+def _spawn_writer(init: WriterInit, timeout_s: float) -> tuple[subprocess.Popen, str | None]:
+    """Start ``python -m umac_ctrl.logs.writer``, send ``init``, wait for its ready line
+    (``ready``, or ``ready URL`` when it serves live); return the process and that URL."""
     env = dict(os.environ)
     # The child must import this very umac_ctrl, even from an uninstalled checkout.
     src = str(Path(__file__).resolve().parents[2])
@@ -259,7 +268,8 @@ def _spawn_writer(init: WriterInit, timeout_s: float) -> subprocess.Popen:
         process.stdin.write(pickle.dumps(init))
         process.stdin.close()
         line = _read_line(process.stdout, timeout_s)
-        if line != "ready":
+        word, _, live_url = line.partition(" ")
+        if word != "ready":
             raise LogError(f"{init.path}: cannot start the log writer: "
                            f"{line.removeprefix('error: ') or 'it exited'}")
     except BaseException:
@@ -269,7 +279,7 @@ def _spawn_writer(init: WriterInit, timeout_s: float) -> subprocess.Popen:
         raise
     finally:
         process.stdout.close()
-    return process
+    return process, live_url or None
 
 
 def _read_line(stream, timeout_s: float) -> str:

@@ -5,6 +5,11 @@ a pickle on stdin, opens the file, writes schemas, metadata and attachments, say
 stdout and then loops: drain, encode, write, flush at least every ``flush_interval_s``. It
 finishes the file (stop event, ``run_summary`` metadata, summary section) when the producer
 sends ``close``, when it receives SIGTERM, or when the producer process disappears.
+
+With ``init.live`` set it also serves every message it writes over the Foxglove WebSocket
+protocol (``umac_ctrl.logs.live``) — except the rows of a drain that leaves it behind the loop
+(``LIVE_BEHIND_ROWS`` or more still queued): those go to the file only, so a live client never
+costs the file a row.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from mcap.writer import CompressionType, Writer
 
 from umac_ctrl import __version__
 from umac_ctrl.logs import schemas
+from umac_ctrl.logs.channels import run_channels
 from umac_ctrl.logs.handoff import WriterInit
 from umac_ctrl.logs.ring import Ring
 from umac_ctrl.logs.sample import SampleLayout
@@ -37,6 +43,7 @@ DROP_REPORT_S = 1.0  # at most one "samples dropped" event per this interval
 # yields to the loop whenever both are runnable. Nice 19 would starve it under such a load.
 WRITER_NICE = 5
 BATCH = 1024  # rows encoded per drain, so messages and flushes interleave under load
+LIVE_BEHIND_ROWS = 256  # a quarter of a second at 1 kHz; in step, a drain leaves a handful
 
 
 def environment() -> dict[str, str]:
@@ -68,8 +75,9 @@ def environment() -> dict[str, str]:
 class LogFile:
     """The MCAP file being written: channels registered, rows and records encoded."""
 
-    def __init__(self, init: WriterInit) -> None:
+    def __init__(self, init: WriterInit, live=None) -> None:
         self.init = init
+        self.live = live  # a umac_ctrl.logs.live.LiveServer, or None
         self.layout = SampleLayout(init.n_joints)
         self.encoder = schemas.RowEncoder(self.layout)
         self.rows_written = 0
@@ -79,11 +87,11 @@ class LogFile:
         self._mcap.start(profile="", library=f"umac_ctrl/{__version__}")
         names = json.dumps(init.joint_names)
         self._channels: dict[str, int] = {}
-        for topic, schema in schemas.channel_schemas(init.n_joints).items():
-            sid = self._mcap.register_schema(schema["title"], "jsonschema",
-                                             json.dumps(schema).encode())
-            self._channels[topic] = self._mcap.register_channel(
-                topic, "json", sid, {"joint_names": names})
+        for spec in run_channels(init.n_joints, init.joint_names):
+            sid = self._mcap.register_schema(spec.schema_name, spec.schema_encoding,
+                                             spec.schema_data)
+            self._channels[spec.topic] = self._mcap.register_channel(
+                spec.topic, spec.message_encoding, sid, spec.metadata)
         self._mcap.add_metadata("run", dict(init.metadata))
         self._mcap.add_metadata("environment", {**environment(), "clock": init.clock_name,
                                                 "start_time_ns": str(init.start_ns)})
@@ -101,8 +109,10 @@ class LogFile:
         """Epoch ns of a row's ``t_wall`` (seconds since the run's start)."""
         return self.init.start_ns + max(0, round(t_wall * 1e9))
 
-    def write_rows(self, block: np.ndarray) -> None:
+    def write_rows(self, block: np.ndarray, *, stream: bool = True) -> None:
+        """Write ``block``'s rows; serve them live too if ``stream`` (and live is on)."""
         lay = self.layout
+        live = self.live if stream else None
         finite = np.isfinite(block).all(axis=1).tolist()
         start = self.init.start_ns
         for row, ok in zip(block.tolist(), finite, strict=True):
@@ -113,17 +123,25 @@ class LogFile:
             pub_t = start + max(0, round(t * 1e9)) if ok or math.isfinite(t) else start
             for topic, data in self.encoder.encode(row, ok).items():
                 self._mcap.add_message(self._channels[topic], log_t, data, pub_t, seq)
+                if live is not None:
+                    live.publish(topic, data, log_t)
         self.rows_written += len(block)
+        if live is not None and len(block):
+            live.broadcast_time(log_t)
 
     def write_event(self, level: int, text: str, name: str, file: str, line: int,
                     time_ns: int) -> None:
         msg = {"timestamp": {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000},
                "level": level, "message": text, "name": name, "file": file, "line": line}
-        self._mcap.add_message(self._channels[schemas.EVENTS], time_ns,
-                               schemas.dumps(msg), time_ns)
+        data = schemas.dumps(msg)
+        self._mcap.add_message(self._channels[schemas.EVENTS], time_ns, data, time_ns)
+        if self.live is not None:
+            self.live.publish(schemas.EVENTS, data, time_ns)
 
     def write_stats(self, data: bytes, time_ns: int) -> None:
         self._mcap.add_message(self._channels[schemas.LOOP_STATS], time_ns, data, time_ns)
+        if self.live is not None:
+            self.live.publish(schemas.LOOP_STATS, data, time_ns)
 
     def flush(self) -> None:
         self._mcap.flush()
@@ -140,6 +158,8 @@ class LogFile:
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._fh.close()
+        if self.live is not None:
+            self.live.stop()
 
 
 class WriterLoop:
@@ -149,7 +169,7 @@ class WriterLoop:
         self.init = init
         self.samples = Ring.attach(init.samples)
         self.messages = Ring.attach(init.messages)
-        self.file = LogFile(init)
+        self.file = LogFile(init, _live_server(init))
         self.terminated = False
         self._drops_reported = 0
 
@@ -160,8 +180,7 @@ class WriterLoop:
             # Messages first: every row committed before a message is visible once it is.
             messages = self.messages.drain_bytes()
             block = self.samples.drain_rows(BATCH)
-            if len(block):
-                self.file.write_rows(block)
+            self._write(block)
             for raw in messages:
                 msg = pickle.loads(raw)
                 kind = msg.pop("kind")
@@ -185,6 +204,11 @@ class WriterLoop:
             if not messages and len(block) < BATCH:
                 time.sleep(POLL_S)
 
+    def _write(self, block: np.ndarray) -> None:
+        if len(block):
+            behind = self.samples.written - self.samples.read >= LIVE_BEHIND_ROWS
+            self.file.write_rows(block, stream=not behind)
+
     def _report_drops(self) -> None:
         dropped = self.samples.dropped
         if dropped > self._drops_reported:
@@ -195,11 +219,22 @@ class WriterLoop:
 
     def _finish(self, reason: str, summary: dict[str, str]) -> None:
         while len(block := self.samples.drain_rows(BATCH)):
-            self.file.write_rows(block)
+            self._write(block)
         self._report_drops()
         self.file.finish(reason, summary, self.samples.dropped, self.messages.dropped)
         self.samples.close()
         self.messages.close()
+
+
+def _live_server(init: WriterInit):
+    """The live server of ``init.live`` (imported here: only a live run needs the SDK)."""
+    if init.live is None:
+        return None
+    from umac_ctrl.logs.live import LiveServer
+    from umac_ctrl.logs.live_address import LiveAddress
+
+    return LiveServer(LiveAddress(*init.live), run_channels(init.n_joints, init.joint_names),
+                      name=f"umac_ctrl {__version__}: {Path(init.path).name}", beside_run=True)
 
 
 def main() -> int:
@@ -220,7 +255,8 @@ def main() -> int:
         loop.terminated = True
 
     signal.signal(signal.SIGTERM, on_term)
-    print("ready", flush=True)
+    live = loop.file.live
+    print("ready" if live is None else f"ready {live.url}", flush=True)
     sys.stdout.close()
     loop.run()
     return 0

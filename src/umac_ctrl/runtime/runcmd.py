@@ -10,11 +10,12 @@ from pathlib import Path
 
 from umac_ctrl.config import CONTROLLERS, default_config_path, load_config, override
 from umac_ctrl.errors import UsageError
+from umac_ctrl.logs.live_address import parse_live, require_sdk
 from umac_ctrl.runtime.service import RunResult
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, *, default_config: bool) -> None:
-    """--config, --controller, --duration, --rate, --log, --json."""
+    """--config, --controller, --duration, --rate, --log, --live, --json."""
     parser.add_argument("--config", type=Path, required=not default_config,
                         help="config file" + (" (default: the packaged emulator.yaml)"
                                               if default_config else ""))
@@ -26,7 +27,24 @@ def add_common_arguments(parser: argparse.ArgumentParser, *, default_config: boo
                         help="loop rate, overrides loop.rate_hz (lower it for slow links)")
     parser.add_argument("--log", type=Path, metavar="PATH",
                         help="MCAP log file (default: <logging.dir>/<timestamp>-<controller>.mcap)")
+    parser.add_argument("--live", nargs="?", const=True, metavar="[HOST:]PORT",
+                        help="serve the run live to Foxglove (default 127.0.0.1:8765; "
+                             "overrides logging.live; needs pip install '.[live]')")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def check_live(cfg, command: str) -> None:
+    """Refuse live streaming without the SDK or without a log; warn of a non-loopback host."""
+    live = cfg.logging.live
+    if live is None:
+        return
+    require_sdk()
+    if not cfg.logging.enabled:
+        raise UsageError(f"{cfg.source}: logging.enabled is false: live streaming serves the "
+                         "run log's channels, so it needs the log")
+    if not live.loopback:
+        print(f"umac-ctrl {command}: warning: live stream on {live}, not loopback: anyone who "
+              "can reach this host can watch the run", file=sys.stderr)
 
 
 def load(args: argparse.Namespace):
@@ -36,6 +54,12 @@ def load(args: argparse.Namespace):
         cfg = override(cfg, "controller.name", args.controller)
     if args.rate is not None:
         cfg = override(cfg, "loop.rate_hz", args.rate)
+    if args.live is not None:
+        try:
+            cfg = override(cfg, "logging.live", str(parse_live(args.live)))
+        except ValueError as exc:
+            raise UsageError(f"--live: {exc}") from None
+    check_live(cfg, args.command)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration: expected a positive number of seconds, got {args.duration}")
     return cfg
@@ -79,6 +103,9 @@ def to_json(result: RunResult, cfg) -> dict:
             "cycles": loop.get("cycles", 0),
             "missed": loop.get("missed", 0),
             "lateness_us": {k: _num(lat.get(k, 0.0)) for k in ("p50", "p99", "max")},
+            # Where a cycle's time goes: the exchange's round trip and the computation after it.
+            **{name: {k: _num(loop.get(name, {}).get(k, 0.0)) for k in ("p50", "p99", "max")}
+               for name in ("rtt_us", "compute_us")},
             "round_trips_per_cycle": loop.get("round_trips_per_cycle", 0.0),
             "comm_failures": loop.get("comm_failures", 0),
             "saturated_cycles": loop.get("saturated_cycles", 0),
@@ -116,6 +143,12 @@ def table(result: RunResult, cfg) -> str:
             f"p99 {lat['p99']:.1f} / max {lat['max']:.1f} us, "
             f"round trips per cycle {loop['round_trips_per_cycle']:.3f}, "
             f"comm failures {loop['comm_failures']}, saturated cycles {loop['saturated_cycles']}"
+        )
+        rtt, comp = loop["rtt_us"], loop["compute_us"]
+        lines.append(
+            f"loop time per cycle: round trip p50 {rtt['p50']:.1f} / p99 {rtt['p99']:.1f} / "
+            f"max {rtt['max']:.1f} us, compute p50 {comp['p50']:.1f} / p99 {comp['p99']:.1f} / "
+            f"max {comp['max']:.1f} us"
         )
     for refused in result.realtime.get("refused", []):
         lines.append(f"real-time measure refused: {refused}")

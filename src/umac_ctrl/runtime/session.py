@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import importlib.resources
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -67,6 +68,8 @@ def run_session(
     """Run the configured controller over ``url`` and return what happened.
 
     Logging follows ``cfg.logging.enabled``; ``log_path`` defaults to :func:`default_log_path`.
+    With ``cfg.logging.live`` the log's writer process serves the run to Foxglove clients too;
+    its URL is printed on stderr.
     """
     clock = clock or wall_clock(cfg)
     controller = build_controller(cfg)
@@ -83,8 +86,11 @@ def run_session(
             if watchdog else {},
             queue_size=cfg.logging.queue_size,
             flush_interval_s=cfg.logging.flush_interval_s, chunk_size=cfg.logging.chunk_size,
-            clock=lambda: clock.now_ns() * 1e-9,
+            clock=lambda: clock.now_ns() * 1e-9, live=cfg.logging.live,
         )
+        if logger.live_url:
+            print(f"live: {logger.live_url} (Foxglove: open connection, Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)
     try:
         try:
             transport = open_transport(url, timeout_s=cfg.transport.timeout_ms * 1e-3,
