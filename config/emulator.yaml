@@ -9,7 +9,8 @@
 # All eight sections are required here; a config with transport.target umac may leave out plant.
 
 machine:                     # required
-  # One entry per active joint, in PMAC motor order (PLANT.md); all keys required.
+  # One entry per active joint, in PMAC motor order (docs/PLANT.md "Joint order"); all keys
+  # required.
   #   name             letters, digits, _; unique; names the joint in logs and reports
   #   kind             slider | wheel
   #   motor            PMAC motor number #n (1..32), unique
@@ -25,8 +26,9 @@ machine:                     # required
     - {name: right_slider_1, kind: slider, motor: 4, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_slider_2, kind: slider, motor: 5, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350884.29, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
-  # The nominal mechanism (PLANT.md): what the controller's model M̂, Ĉ, Ĝ and the trajectory's
-  # inverse kinematics believe. The emulated plant perturbs it by plant.model_error. All required.
+  # The nominal mechanism (docs/PLANT.md "Parameters"): what the controller's model M̂, Ĉ, Ĝ and the
+  # trajectory's inverse kinematics believe. The emulated plant perturbs it by plant.model_error.
+  # All required.
   #   link1, link2 > 0 m; slider_spacing > 0 m (x of slider 2); wheel_ratio > 0 (θ = φ / ratio);
   #   lead > 0 m/turn; reducer > 0 (wheel gear ratio)
   geometry: {link1: 0.495, link2: 0.72, slider_spacing: 0.60, wheel_ratio: 3.0, lead: 0.01, reducer: 20.0}
@@ -84,14 +86,14 @@ controller:                  # required
   pd: {kp: 100.0, kd: 20.0}
 
 trajectory:                  # required
-  # kind (required): electrocoating (the 26-s cycle of PLANT.md; needs the six joints above) |
+  # kind (required): electrocoating (the 26-s cycle of docs/PLANT.md; needs the six joints above) |
   # csv (csv_path: time + one column per joint)
   kind: electrocoating
   csv_path: null             # csv file, relative to this config file; default null
   # Initial tracking error per joint (joint units), |e0| <= safety.max_initial_error; default 0.
   initial_error: [0.005, 0.005, 0.02]
-  # Metric windows (CONTROL.md): MASSE over t >= t_ss (s, >= 0; default 3.0), and a second MASSE
-  # leaving out tank_window (s, [start, end]; default [3.8, 6.0]).
+  # Metric windows (docs/CONTROL.md "Metrics"): MASSE over t >= t_ss (s, >= 0; default 3.0), and a
+  # second MASSE leaving out tank_window (s, [start, end]; default [3.8, 6.0]).
   t_ss: 3.0
   tank_window: [3.8, 6.0]
   # Convergence time: first t after which |e| stays below this (per joint, > 0, joint units);
@@ -138,8 +140,9 @@ logging:                     # required
   live: false           # serve the log's channels live to Foxglove (--live): false, true (127.0.0.1:8765) or [HOST:]PORT; loopback unless a host is given (another host: a warning); needs '.[live]'; default false
 
 plant:                       # required for target emulator; optional (unused) for target umac
-  # The reference plant of PLANT.md (emulator and simulate only). Vary it for robustness
-  # studies; never tune it to favour a controller. Keys are required unless a default is given.
+  # The reference plant of docs/PLANT.md "Uncertainties" (emulator and simulate only). Vary it for
+  # robustness studies; never tune it to favour a controller. Keys are required unless a default is
+  # given.
   seed: 0                       # integer >= 0: seeds every random process (noise) of a run
   uncertainty_scale: 1.0        # κ >= 0: multiplies friction, external disturbance and bath forces
   # Left/right connecting rod: k_lin N/m, c_lin N·s/m between the P points; k_rot N·m/rad,
@@ -169,7 +172,7 @@ plant:                       # required for target emulator; optional (unused) f
   command_latency_us: 0.0       # µs, >= 0: emulator: extra delay before a reply; default 0
   command_jitter_us: 0.0        # µs, >= 0: emulator: jitter of that delay; default 0
   # What makes the two sides differ (config/asymmetric.yaml is the study case). Every default
-  # leaves them identical: the symmetric plant of PLANT.md, bit for bit. Per side = a scalar
+  # leaves them identical: the symmetric plant of docs/PLANT.md, bit for bit. Per side = a scalar
   # (both sides) or [left, right]. The whole section and each key may be left out.
   asymmetry:
     com_offset: 0.0             # m, |.| < rod_length/2: car body's centre of mass off the middle of the rod, + towards the left side; each side's half car body (mass and inertia) × 1 ± 2·com_offset/rod_length; default 0

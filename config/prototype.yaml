@@ -8,7 +8,8 @@
 # target umac.
 
 machine:                     # required
-  # One entry per active joint, in PMAC motor order (PLANT.md); all keys required.
+  # One entry per active joint, in PMAC motor order (docs/PLANT.md "Joint order"); all keys
+  # required.
   #   name             letters, digits, _; unique; names the joint in logs and reports
   #   kind             slider | wheel
   #   motor            PMAC motor number #n (1..32), unique
@@ -24,8 +25,8 @@ machine:                     # required
     - {name: right_slider_1, kind: slider, motor: 4, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_slider_2, kind: slider, motor: 5, counts_per_unit: 419430400.0, output_scale: 3000.0, limits: [0.15, 0.57], max_velocity: 0.30}
     - {name: right_wheel,    kind: wheel,  motor: 6, counts_per_unit: 13350884.29, output_scale: 150.0,  limits: [-1.0, 20.0], max_velocity: 6.0}
-  # The nominal mechanism (PLANT.md) of the controller's model M̂, Ĉ, Ĝ and the trajectory's
-  # inverse kinematics; all keys required.
+  # The nominal mechanism (docs/PLANT.md "Parameters") of the controller's model M̂, Ĉ, Ĝ and the
+  # trajectory's inverse kinematics; all keys required.
   #   link1, link2 > 0 m; slider_spacing > 0 m (x of slider 2); wheel_ratio > 0 (θ = φ / ratio);
   #   lead > 0 m/turn; reducer > 0 (wheel gear ratio)
   geometry: {link1: 0.495, link2: 0.72, slider_spacing: 0.60, wheel_ratio: 3.0, lead: 0.01, reducer: 20.0}
@@ -70,7 +71,7 @@ controller:                  # required
   pd: {kp: 100.0, kd: 20.0}
 
 trajectory:                  # required
-  kind: electrocoating       # required: electrocoating (the 26-s cycle of PLANT.md) | csv
+  kind: electrocoating       # required: electrocoating (the 26-s cycle of docs/PLANT.md) | csv
   csv_path: null             # csv: time + one column per joint, relative to this file; default null
   initial_error: 0.0         # joint units; emulator/simulate only (the real machine starts where it is); default 0
   t_ss: 3.0                  # s, MASSE window starts here; default 3.0
@@ -79,8 +80,9 @@ trajectory:                  # required
 
 loop:                        # required
   # 500 Hz, not the emulator's 1 kHz: every cycle is one Ethernet round trip to the PMAC, and
-  # published command latencies of older UMAC hardware reach several ms (PMAC.md). Raise it only
-  # after `umac-ctrl run` reports round trips well inside the 2-ms period (loop.lateness_us).
+  # published command latencies of older UMAC hardware reach several ms (docs/PMAC.md "Latency").
+  # Raise it only after `umac-ctrl run` reports round trips well inside the 2-ms period
+  # (loop.lateness_us).
   rate_hz: 500.0             # Hz, (0, 10000]; default 1000
   spin_us: 200               # µs busy-wait before each deadline after sleeping, < period; default 200
   realtime:                  # default: every key's default

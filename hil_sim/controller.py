@@ -43,7 +43,7 @@ from umac_ctrl.mechanism import inverse_kinematics
 # What the commissioned UMAC saved beyond its motor set-up: the host framing (I3=2: ACK
 # handshake, I6=1: <BEL>ERRnnn<CR>) that host software sets. $$$*** restores the factory I3=1.
 SAVED_COMMS = {3: 2, 6: 1}
-TOP_POSE = (0.0725, -0.70, 0.0)  # PLANT.md rest pose (x_P, z_P, θ) of both sides
+TOP_POSE = (0.0725, -0.70, 0.0)  # docs/PLANT.md rest pose (x_P, z_P, θ) of both sides
 TIMER_VARS = tuple(5000 + 100 * s + k for s in range(1, N_CS + 1) for k in (11, 12))
 MAX_UNSOLICITED = 256
 MAX_EVENTS = 256

@@ -1,4 +1,4 @@
-"""External disturbance forces of the emulated plant (PLANT.md "Uncertainties").
+"""External disturbance forces of the emulated plant (docs/PLANT.md "Uncertainties").
 
 Deterministic sines on every joint plus optional band-limited noise. The noise is a sum of
 sinusoids with seeded random frequencies (below the bandwidth) and phases, so it is a smooth

@@ -38,7 +38,7 @@ class Dpram:
     def update_bits(self, offset: int, set_mask: int, clear_mask: int) -> None:
         """Set then clear bits of the 32-bit word at byte ``offset`` (SETBIT/SETBITS).
 
-        Which word SETBIT(S) address is not documented in PMAC.md **[unconfirmed]**: the
+        Which word SETBIT(S) address is not documented in docs/PMAC.md **[unconfirmed]**: the
         emulator applies it to the word at byte offset wValue.
         """
         self._check(offset, 4)

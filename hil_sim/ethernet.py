@@ -1,4 +1,4 @@
-"""The Ethernet (ACC-54E style) request protocol of PMAC.md, one session per host connection.
+"""The Ethernet (ACC-54E style) request protocol of docs/PMAC.md, one session per host connection.
 
 A request is the 8-byte header (RequestType, Request, wValue, wIndex, wLength; big-endian)
 plus, for host→PMAC requests (0x40), wLength data bytes; PMAC→host requests (0xC0) carry no
@@ -155,8 +155,8 @@ def _flush(s: EthernetSession, rtype: int, value: int, index: int, length: int,
 
 def _getmem(s: EthernetSession, rtype: int, value: int, index: int, length: int,
             data: bytes) -> bytes:  # fmt: skip
-    # wLength is 1..1400 (PMAC.md): 0 is a bad argument like any other, not an empty reply,
-    # which a UDP host would wait for in vain.
+    # wLength is 1..1400 (docs/PMAC.md "Ethernet packets"): 0 is a bad argument like any other, not
+    # an empty reply, which a UDP host would wait for in vain.
     if not 0 < length <= MAX_REPLY_PACKET:
         return ERR_UNKNOWN
     try:

@@ -1,7 +1,7 @@
 """Response framing of the emulated Turbo PMAC, chosen by I3 (handshake) and I6 (errors).
 
 A reply is built from the data lines the commands of one host line produced, plus either
-the acknowledgement or one error report. The rules follow PMAC.md:
+the acknowledgement or one error report. The rules follow docs/PMAC.md "Response framing (I3, I6)":
 
 - I3=0: ``DATA<CR>`` per line, no acknowledgement.
 - I3=1: ``<LF>DATA<CR>`` per line, ``<LF>`` as the acknowledgement.

@@ -1,4 +1,4 @@
-"""The on-line command language of the emulated Turbo PMAC (PMAC.md, "Command language").
+"""The on-line command language of the emulated Turbo PMAC (docs/PMAC.md, "Command language used").
 
 Commands run left to right; several may share a line, with or without spaces
 (``#1O10.5#2O-3 P1000=5 #1P#2P``, ``#1?PVF``). The addressed motor (``#n``) and coordinate

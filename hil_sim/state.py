@@ -169,7 +169,7 @@ class MDef:
 
 
 def servo_i10(servo_hz: float) -> int:
-    """I10 for a servo clock: 8388608 / servo-kHz (PMAC.md)."""
+    """I10 for a servo clock: 8388608 / servo-kHz (docs/PMAC.md "Clocks and scaling")."""
     return round(I10_NUMERATOR / (servo_hz / 1000.0))
 
 

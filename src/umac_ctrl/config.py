@@ -67,7 +67,7 @@ from umac_ctrl.validation import (
 CONTROLLERS = tuple(_LAWS)
 #: The shortest watchdog timeout allowed, in loop periods (see _check_document).
 WATCHDOG_PERIODS = 3
-#: The joint kinds the electro-coating cycle drives, per side (PLANT.md).
+#: The joint kinds the electro-coating cycle drives, per side (docs/PLANT.md "Joint order").
 CYCLE_SIDE = ("slider", "slider", "wheel")
 
 _finite = number()
@@ -91,7 +91,7 @@ class Joint:
 
 @dataclass(frozen=True)
 class Geometry:
-    """Nominal mechanism dimensions (PLANT.md)."""
+    """Nominal mechanism dimensions (docs/PLANT.md "Parameters")."""
 
     link1: float = key(positive())
     link2: float = key(positive())
@@ -103,7 +103,7 @@ class Geometry:
 
 @dataclass(frozen=True)
 class Masses:
-    """Nominal masses and inertias (PLANT.md)."""
+    """Nominal masses and inertias (docs/PLANT.md "Parameters")."""
 
     slider: float = key(positive())
     reflected: float = key(non_negative())
@@ -253,7 +253,7 @@ _csv_path.expected = "a CSV file path (relative to the config file)"
 
 @dataclass(frozen=True)
 class Trajectory:
-    """The reference trajectory and the metric windows (CONTROL.md)."""
+    """The reference trajectory and the metric windows (docs/CONTROL.md "Metrics")."""
 
     kind: str = key(choice("electrocoating", "csv"))
     csv_path: Path | None = key(optional(_csv_path), default=None)
@@ -523,7 +523,7 @@ def _check_asymmetry(asym: Asymmetry, path: str, ctx: Context) -> None:
 
 @dataclass(frozen=True)
 class Plant:
-    """The emulated reference plant (PLANT.md); emulator and simulate only."""
+    """The emulated reference plant (docs/PLANT.md "Uncertainties"); emulator and simulate only."""
 
     seed: int = key(integer(0))
     uncertainty_scale: float = key(non_negative())

@@ -1,4 +1,4 @@
-"""Geometry and rigid-body dynamics of the hybrid mechanism (PLANT.md).
+"""Geometry and rigid-body dynamics of the hybrid mechanism (docs/PLANT.md "Rigid-body dynamics").
 
 One side has joints q = [q1, q2, φ]: two sliders on vertical lead screws at x = 0 and
 x = spacing, q measured downward (m), and the turning wheel φ (rad) with body angle

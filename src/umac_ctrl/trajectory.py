@@ -1,10 +1,10 @@
 """Reference trajectories q_d(t), q̇_d(t), q̈_d(t) for the joints.
 
-Two kinds: the 26-s electro-coating cycle of PLANT.md (quintic smoothstep segments of P and θ,
-mapped to the joints by the exact inverse kinematics and its derivatives) and a CSV file of
-joint positions interpolated by a natural cubic spline. Before t = 0 and after the end, a
-trajectory holds its end positions at rest. ``sample_into`` fills caller-owned arrays and
-allocates nothing, so the control loop can call it every cycle.
+Two kinds: the 26-s electro-coating cycle of docs/PLANT.md "The electro-coating cycle" (quintic
+smoothstep segments of P and θ, mapped to the joints by the exact inverse kinematics and its
+derivatives) and a CSV file of joint positions interpolated by a natural cubic spline. Before t = 0
+and after the end, a trajectory holds its end positions at rest. ``sample_into`` fills caller-owned
+arrays and allocates nothing, so the control loop can call it every cycle.
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def cycle_pose(t: float) -> tuple[tuple[float, float, float], ...]:
 
 
 class CycleTrajectory(Trajectory):
-    """The 26-s electro-coating cycle of PLANT.md, the same on both sides (6 joints)."""
+    """The 26-s electro-coating cycle of docs/PLANT.md, the same on both sides (6 joints)."""
 
     n_joints = N_JOINTS
     duration = T_END

@@ -1,6 +1,6 @@
-"""Plant, nominal model and simulate figures (PLANT.md / issue targets: one derivative of both
-sides ≤ 30 µs; a full 26-s IFTSTSMC cycle ≤ 2.6 s wall; ``--runs 64`` ≥ 100× real time
-aggregate). Medians are what to quote. Run by hand:
+"""Plant, nominal model and simulate figures (docs/PLANT.md "Integration" / issue targets: one
+derivative of both sides ≤ 30 µs; a full 26-s IFTSTSMC cycle ≤ 2.6 s wall; ``--runs 64`` ≥ 100× real
+time aggregate). Medians are what to quote. Run by hand:
 ``python -m pytest tests/benchmarks/test_plant_bench.py -m benchmark --benchmark-enable -q``.
 """
 

@@ -30,19 +30,20 @@ EMULATOR_CASES = {
         "loop.realtime.priority: expected an integer in 1..99 (SCHED_FIFO priority), got 100"),
     "alpha in (0, 1)": (
         {"controller.iftstsmc.alpha": 1.5},
-        "controller.iftstsmc.alpha: expected a number in (0, 1) (CONTROL.md: 0 < alpha < 1), "
+        "controller.iftstsmc.alpha: expected a number in (0, 1) (docs/CONTROL.md: 0 < alpha < 1), "
         "got 1.5"),
     "ftstsmc beta > 1": (
         {"controller.ftstsmc.beta": 1.0},
-        "controller.ftstsmc.beta: expected a number > 1 (CONTROL.md: beta > 1 for fixed-time "
+        "controller.ftstsmc.beta: expected a number > 1 (docs/CONTROL.md: beta > 1 for fixed-time "
         "sliding), got 1.0"),
     "iftstsmc beta > 1": (
         {"controller.iftstsmc.beta": 1.0},
-        "controller.iftstsmc.beta: expected a number > 1 (CONTROL.md: beta > 1 for fixed-time "
+        "controller.iftstsmc.beta: expected a number > 1 (docs/CONTROL.md: beta > 1 for fixed-time "
         "sliding), got 1.0"),
     "ftsmc gamma in (0, 1)": (
         {"controller.ftsmc.gamma": 0.0},
-        "controller.ftsmc.gamma: expected a number in (0, 1) (CONTROL.md: 0 < gamma < 1), got 0.0"),
+        "controller.ftsmc.gamma: expected a number in (0, 1) (docs/CONTROL.md: 0 < gamma < 1), got "
+        "0.0"),
     "gain per joint": (
         {"controller.pd.kp": [1.0, 2.0, -3.0]},
         "controller.pd.kp[2]: expected a positive number, got -3.0"),

@@ -267,4 +267,5 @@ except ConfigError as exc:
                          timeout=60, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines() == [
-        "x.yaml: controller.pd2.kp: expected a number in (0, 1) (CONTROL.md: 0 < kp < 1), got 1.5"]
+        "x.yaml: controller.pd2.kp: expected a number in (0, 1) (docs/CONTROL.md: 0 < kp < 1), got "
+        "1.5"]

@@ -1,4 +1,4 @@
-"""Independent scalar re-statements of the CONTROL.md equations, one joint at a time.
+"""Independent scalar re-statements of the docs/CONTROL.md equations, one joint at a time.
 
 Written from the document, not from umac_ctrl.control, so that the tests compare two
 implementations of the same contract.

@@ -1,4 +1,4 @@
-"""Fixed-time figures: CONTROL.md's numbers, the quadrature, eq. (16), reaching times."""
+"""Fixed-time figures: docs/CONTROL.md's numbers, the quadrature, eq. (16), reaching times."""
 
 from __future__ import annotations
 
@@ -90,7 +90,7 @@ def test_eq16_is_the_printed_formula():
 
 
 def test_reaching_times_reproduce_control_md_and_stay_bounded_for_uniform():
-    # CONTROL.md: about 2.7 s (uniform) vs 9.3 s (paper) from s0 = 100, IFTSTSMC gains.
+    # docs/CONTROL.md: about 2.7 s (uniform) vs 9.3 s (paper) from s0 = 100, IFTSTSMC gains.
     assert reaching_time(100.0, *IFT, uniform=True) == pytest.approx(2.7, abs=0.1)
     assert reaching_time(100.0, *IFT) == pytest.approx(9.3, abs=0.1)
     # Fixed time: growing s0 by 100x adds little with the uniform law.

@@ -1,4 +1,4 @@
-"""Each law against an independent scalar re-statement of CONTROL.md, to 1e-12 relative."""
+"""Each law against an independent scalar re-statement of docs/CONTROL.md, to 1e-12 relative."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Hand-written request bytes (PMAC.md) and reply readers for the emulator tests."""
+"""Hand-written request bytes (docs/PMAC.md) and reply readers for the emulator tests."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ HEADER = struct.Struct(">BBHHH")  # written out here, not taken from the client
 
 def packet(request: int, data: bytes = b"", *, rtype: int = 0x40, value: int = 0,
            index: int = 0, length: int | None = None) -> bytes:  # fmt: skip
-    """An Ethernet request packet built by hand from PMAC.md."""
+    """An Ethernet request packet built by hand from docs/PMAC.md "Ethernet packets"."""
     n = len(data) if length is None else length
     return HEADER.pack(rtype, request, value, index, n) + data
 
@@ -36,7 +36,7 @@ def recv_until(sock: socket.socket, done, limit: int = 1 << 16) -> bytes:
 
 
 def ends_reply(data: bytes) -> bool:
-    """PMAC.md's end-of-reply rule: ACK or LF, or the first CR after a BEL or STX."""
+    """docs/PMAC.md's end-of-reply rule: ACK or LF, or the first CR after a BEL or STX."""
     if not data:
         return False
     if data[-1:] in (b"\x06", b"\n"):

@@ -54,7 +54,7 @@ def test_the_plant_starts_at_the_trajectory_start_plus_the_initial_error(tmp_pat
             counts = float(u.recv(64).split(b"\r")[0])
     finally:
         assert stop(proc)[0] == 0
-    q1 = 0.21033813 + cfg.trajectory.initial_error[0]  # PLANT.md top pose + 5 mm
+    q1 = 0.21033813 + cfg.trajectory.initial_error[0]  # docs/PLANT.md top pose + 5 mm
     assert counts / cfg.machine.joints[0].counts_per_unit == pytest.approx(q1, abs=1e-3)
 
 

@@ -1,5 +1,5 @@
 """Raw bytes against the served emulator: TCP, UDP and the pseudo-terminal, written by hand
-from PMAC.md's tables (not with our client)."""
+from the tables of docs/PMAC.md "Ethernet packets" (not with our client)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """What a Turbo PMAC2 answers where backup tools look: address I-variables in hex, 32 motors and
 16 coordinate systems, listings in ``offset:text`` pieces, kinematic buffers, Mxx68.
 
-Each feature both ways: hand-written request bytes over TCP (PMAC.md, not our client), and
+Each feature both ways: hand-written request bytes over TCP (docs/PMAC.md, not our client), and
 our client (umac_ctrl.pmac) over TCP; the stepped emulator for what needs servo time.
 """
 

@@ -77,7 +77,7 @@ def plant_step(k: int, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> None:
 def synthetic_run(path: Path, cycles: int, controller: str = "iftstsmc",
                   summary: dict | None = None, skip_every: int = 0, **kwargs) -> CloseResult:
     """Log a closed-loop run of ``cycles`` cycles (as fast as possible) and close it with
-    its tracking metrics (windows: the CONTROL.md defaults) in the summary. With
+    its tracking metrics (windows: the defaults of docs/CONTROL.md "Metrics") in the summary. With
     ``skip_every`` = N, every N-th cycle is skipped as the scheduler skips a late deadline:
     no row, no controller step."""
     ctrl = make_controller(controller, N, IdentityModel(N), DT)

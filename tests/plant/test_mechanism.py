@@ -1,4 +1,4 @@
-"""Kinematics and the rigid-body model against PLANT.md's checks and their own derivatives."""
+"""Kinematics and the rigid-body model against docs/PLANT.md's checks and their own derivatives."""
 
 import math
 

@@ -1,6 +1,6 @@
-"""A small real peer for the transport tests: a few commands of PMAC.md answered over a real
+"""A small real peer for the transport tests: a few commands of docs/PMAC.md answered over a real
 loopback TCP server, a real UDP socket and a real pseudo-terminal. Request headers are parsed by
-hand from PMAC.md (only wire constants are shared with the client), so the client's codec is
+hand from docs/PMAC.md (only wire constants are shared with the client), so the client's codec is
 tested against an independent reading of the protocol."""
 
 from __future__ import annotations
@@ -149,7 +149,8 @@ class MiniPmac:
 
 
 class EthernetPeer:
-    """PMAC.md's Ethernet requests on top of MiniPmac, with long replies split at 1400 bytes."""
+    """docs/PMAC.md's Ethernet requests on top of MiniPmac, with long replies split at 1400
+    bytes."""
 
     def __init__(self, pmac: MiniPmac) -> None:
         self.pmac = pmac

@@ -123,7 +123,7 @@ def test_control_character(pmac, mini, eth, request):
         # The raw character itself, without the CR that ends a command line.
         assert request.getfixturevalue("pty_peer").received.endswith(b"\x0b")
     else:
-        # PMAC.md: CTRL_RESPONSE (0xC4), the character in wValue, no data.
+        # docs/PMAC.md: CTRL_RESPONSE (0xC4), the character in wValue, no data.
         _, req, value, _, length = struct.unpack(">BBHHH", eth.packets[-1][:8])
         assert (req, value, length) == (0xC4, 0x0B, 0)
 

@@ -1,4 +1,4 @@
-"""The electro-coating cycle: PLANT.md's figures, continuity, exact derivatives."""
+"""The electro-coating cycle: docs/PLANT.md's figures, continuity, exact derivatives."""
 
 import math
 
@@ -8,7 +8,7 @@ import pytest
 from umac_ctrl.mechanism import forward_kinematics
 from umac_ctrl.trajectory import electrocoating_cycle, smoothstep, trajectory_from_config
 
-# PLANT.md's in-tank term c(t) = ½(1 − cos(2π·0.25·(t − 7))) starts and ends with c̈ ≠ 0, so
+# docs/PLANT.md's in-tank term c(t) = ½(1 − cos(2π·0.25·(t − 7))) starts and ends with c̈ ≠ 0, so
 # q̈_d steps there (by 0.0247 m/s² on the sliders, 0.185 rad/s² on the wheel); it is continuous
 # everywhere else.
 ACCEL_STEPS = (7.0, 19.0)

@@ -1,4 +1,4 @@
-"""``umac-ctrl bounds``: the fixed-time figures of CONTROL.md for a configured gain set.
+"""``umac-ctrl bounds``: the fixed-time figures of docs/CONTROL.md for a configured gain set.
 
 Applies to ftstsmc, iftstsmc and ftstsmc1 (for ftstsmc1 the sliding phase is asymptotic and
 only the reaching-phase figures are given). pd and ftsmc have no fixed-time property: asking

@@ -1,6 +1,6 @@
 """The control core: sliding-mode laws, the RBF network, fixed-time bounds and metrics.
 
-Pure math, no I/O. Build a law with :func:`make_controller`; see CONTROL.md for the equations.
+Pure math, no I/O. Build a law with :func:`make_controller`; see docs/CONTROL.md for the equations.
 """
 
 from umac_ctrl.control.base import Controller, NonFiniteInput

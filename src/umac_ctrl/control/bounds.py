@@ -1,4 +1,4 @@
-"""Fixed-time figures of a gain set (paper Lemma 1, eqs. (13)–(16); CONTROL.md).
+"""Fixed-time figures of a gain set (paper Lemma 1, eqs. (13)–(16); docs/CONTROL.md).
 
 Computable from the gains alone: the Lyapunov matrix B in its two printed variants, the
 sliding-phase settling time T_s(e₀) = ∫₀^|e₀| dr / (r^α + r^β) with its bound and worst case,
@@ -25,7 +25,7 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 PANELS = 400
 
 #: Reaching-time simulation: RK4 step (s) and the ball |s|, |w| ≤ threshold that counts as
-#: reached (1e-3 reproduces CONTROL.md's 2.7 s / 9.3 s from s₀ = 100, IFTSTSMC gains).
+#: reached (1e-3 reproduces docs/CONTROL.md's 2.7 s / 9.3 s from s₀ = 100, IFTSTSMC gains).
 REACH_STEP = 1e-4
 REACH_THRESHOLD = 1e-3
 

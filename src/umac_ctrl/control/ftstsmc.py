@@ -1,4 +1,4 @@
-"""FTSTSMC: fixed-time super-twisting SMC, paper eqs. (7), (11), (12), signs as in CONTROL.md."""
+"""FTSTSMC: fixed-time super-twisting SMC, paper eqs. (7), (11), (12), signs: docs/CONTROL.md."""
 
 from __future__ import annotations
 

@@ -56,8 +56,8 @@ RULES: dict[str, Rule] = {
     "finite": Rule(),
     "positive": Rule(0.0, lo_open=True),
     "nonnegative": Rule(0.0),
-    "unit": Rule(0.0, 1.0, lo_open=True, hi_open=True, why="CONTROL.md: 0 < {name} < 1"),
-    "above_one": Rule(1.0, lo_open=True, why="CONTROL.md: {name} > 1 for fixed-time sliding"),
+    "unit": Rule(0.0, 1.0, lo_open=True, hi_open=True, why="docs/CONTROL.md: 0 < {name} < 1"),
+    "above_one": Rule(1.0, lo_open=True, why="docs/CONTROL.md: {name} > 1 for fixed-time sliding"),
 }
 
 

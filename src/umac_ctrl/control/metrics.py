@@ -1,4 +1,4 @@
-"""Tracking metrics on logged arrays (CONTROL.md): RMSE, MASSE, convergence time.
+"""Tracking metrics on logged arrays (docs/CONTROL.md "Metrics"): RMSE, MASSE, convergence time.
 
 ``t`` is (N,) seconds, ascending; ``e`` is (N, n) tracking errors in joint units (a 1-D
 ``e`` is one joint). Windows with no samples give NaN; a joint that never converges gives inf

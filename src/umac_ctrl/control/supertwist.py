@@ -1,4 +1,4 @@
-"""Building blocks shared by the super-twisting laws (CONTROL.md): one joint's floats or arrays.
+"""Building blocks of the super-twisting laws (docs/CONTROL.md): one joint's floats or arrays.
 
 Each function takes an :class:`~umac_ctrl.control.elementwise.Ops`: ``SCALAR`` (the default)
 for floats, ``ARRAY`` for numpy arrays of any matching shape.
@@ -34,7 +34,7 @@ def fixed_time_surface(e: Any, de: Any, alpha: Any, beta: Any, eps: Any,
 
 def super_twisting(s: Any, k2: Any, k4: Any, uniform: bool,
                    ops: Ops = SCALAR) -> tuple[Any, Any, Any]:
-    """(sig^½(s), sig^{3/2}(s), ẇ) with the negative-feedback ẇ of CONTROL.md.
+    """(sig^½(s), sig^{3/2}(s), ẇ) with the negative-feedback ẇ of docs/CONTROL.md.
 
     ẇ = −k2·sig^½(s) − k4·sig^{3/2}(s) (paper), or −k2·sign(s) − k4·sig²(s) (uniform).
     """

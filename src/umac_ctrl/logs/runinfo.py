@@ -8,7 +8,7 @@ from umac_ctrl.config import Config, config_from_text
 from umac_ctrl.control.metrics import tracking_metrics
 from umac_ctrl.logs.reader import RunLog
 
-# Metric windows when a log carries no config (CONTROL.md defaults).
+# Metric windows when a log carries no config (docs/CONTROL.md "Metrics" defaults).
 DEFAULT_T_SS = 3.0
 DEFAULT_TANK_WINDOW = (3.8, 6.0)
 DEFAULT_THRESHOLD = 1e-3

@@ -20,7 +20,7 @@ class PmacTimeout(PmacCommError):
 
 
 class PmacProtocolError(PmacCommError):
-    """Garbage or broken framing in a reply (bytes that PMAC.md does not allow)."""
+    """Garbage or broken framing in a reply (bytes that docs/PMAC.md does not allow)."""
 
 
 class PmacBusy(PmacCommError):

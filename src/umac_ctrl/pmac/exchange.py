@@ -2,7 +2,7 @@
 
 The line of cycle k reads each motor's amplifier-enabled bit, writes the outputs computed in
 cycle k-1 and heartbeat k, and reads the motors, the watchdog's echo and the heartbeat back
-(DESIGN.md):
+(docs/DESIGN.md "One control cycle"):
 
     M139…M639 #1O{pct}…#6O{pct} P1000={k} #1P…#6P #1V…#6V P1001 P1000
 

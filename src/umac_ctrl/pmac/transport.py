@@ -289,5 +289,5 @@ class EthernetTransport(Transport):
         self._exchange(codec.encode_flush(), reply, self._deadline())
         if not reply.complete:
             raise PmacProtocolError("empty FLUSH reply")
-        # Real controllers answer '@' (wire.FLUSH_ACK); PMAC.md promises only one byte, so any
+        # Real controllers answer '@' (wire.FLUSH_ACK); docs/PMAC.md promises only one byte, so any
         # byte is accepted.

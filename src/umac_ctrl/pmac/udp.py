@@ -1,4 +1,4 @@
-"""UDP back-end: one request per datagram, one reply datagram [unconfirmed, PMAC.md]."""
+"""UDP back-end: one request per datagram, one reply datagram [unconfirmed, docs/PMAC.md]."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Turbo PMAC Ethernet and serial wire constants (PMAC.md), shared with the emulator.
+"""Turbo PMAC Ethernet and serial wire constants (docs/PMAC.md), shared with the emulator.
 
 Only constants live here, so that ``hil_sim`` may import them without importing any of the
 client's behaviour.
@@ -96,7 +96,7 @@ MOTOR_STATUS1_REG = 0x30
 AMP_ENABLED_BIT = 19
 AMP_ENABLED_MVAR = 39  # motor n's M-variable is 100*n + 39
 
-# Servo clock (PMAC.md): I10 = 8388608 / servo-kHz.
+# Servo clock (docs/PMAC.md "Clocks and scaling"): I10 = 8388608 / servo-kHz.
 DEFAULT_SERVO_HZ = 2258.6
 I10_NUMERATOR = 8388608
 COUNTS_PER_TURN_22BIT = 1 << 22

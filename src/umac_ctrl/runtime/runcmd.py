@@ -88,7 +88,7 @@ def _num(x):
 
 
 def to_json(result: RunResult, cfg) -> dict:
-    """The DESIGN.md ``--json`` object of a dry-run/run."""
+    """The ``--json`` object of a dry-run/run (docs/DESIGN.md "Command line")."""
     loop = result.loop
     lat = loop.get("lateness_us", {})
     return {

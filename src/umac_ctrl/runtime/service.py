@@ -44,7 +44,7 @@ from umac_ctrl.runtime.supervisor import Abort, Supervisor
 from umac_ctrl.runtime.tracking import RunningMetrics
 
 EMULATED_MARK = "EMULATED"
-# First motor status word (PMAC.md / Turbo Software Reference): amplifier enabled, open loop.
+# First motor status word (docs/PMAC.md "Memory map facts"): amplifier enabled, open loop.
 STATUS_AMP_ENABLED = 1 << 19
 STATUS_OPEN_LOOP = 1 << 18
 NO_BUFFER_ERROR = 15  # ERR015: not pointing to a valid program buffer
@@ -171,7 +171,7 @@ class ControlService:
         i10 = float(self.pmac.get_var("I", 10))
         if not i10 > 0:
             raise StartupError(f"implausible servo period I10 = {i10!r}")
-        # I10 = 8388608 / servo-kHz (PMAC.md)
+        # I10 = 8388608 / servo-kHz (docs/PMAC.md "Clocks and scaling")
         self.servo_hz = I10_NUMERATOR * 1000.0 / i10
         self.identity = f"VER {ident.version} CID {ident.cid} TYPE {ident.type}"
         self.lifecycle.advance(State.CONNECTED)
@@ -400,7 +400,7 @@ class ControlService:
         return f"; kill failed: {unacked}, relying on the watchdog PLC"
 
     def _set_framing(self) -> None:
-        """I3 = 2, I6 = 1, the reply format the client assumes (PMAC.md), as hosts do first.
+        """I3 = 2, I6 = 1, the reply format the client assumes (docs/PMAC.md), as hosts do first.
 
         The controller may answer this one line in its previous format, which the client cannot
         frame; then the link is flushed and every later reply is in the new format.
