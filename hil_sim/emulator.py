@@ -34,7 +34,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from hil_sim.controller import Core
+from hil_sim.core import Core
 from hil_sim.ethernet import EthernetSession
 from hil_sim.framing import frame_reply, frame_unsolicited
 from hil_sim.interpreter import Port

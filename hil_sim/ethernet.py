@@ -33,7 +33,7 @@ from umac_ctrl.pmac.wire import (
 )
 
 if TYPE_CHECKING:
-    from hil_sim.controller import Core
+    from hil_sim.core import Core
 
 ERR_UNKNOWN = b"\x07ERR003\r"
 ERR_FRAMING = b"\x07ERR004\r"

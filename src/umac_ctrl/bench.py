@@ -36,10 +36,14 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from umac_ctrl.errors import UsageError
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 N_JOINTS = 6
 MOTORS = [1, 2, 3, 4, 5, 6]
@@ -458,7 +462,7 @@ def exchange_vs_bare(kind: str) -> Callable[[bool, Calibration | None], Measurem
     return run
 
 
-def _emulator_process(cfg, *, tcp: bool = False, udp: bool = False):
+def _emulator_process(cfg: Config, *, tcp: bool = False, udp: bool = False):
     from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
 
     proc = EmulatorProcess(cfg.source, tcp=tcp, udp=udp)

@@ -77,7 +77,7 @@ _finite = number()
 
 
 @dataclass(frozen=True)
-class Joint:
+class JointConfig:
     """One active joint, in PMAC motor order."""
 
     name: str = key(identifier)
@@ -90,7 +90,7 @@ class Joint:
 
 
 @dataclass(frozen=True)
-class Geometry:
+class GeometryConfig:
     """Nominal mechanism dimensions (docs/PLANT.md "Parameters")."""
 
     link1: float = key(positive())
@@ -102,7 +102,7 @@ class Geometry:
 
 
 @dataclass(frozen=True)
-class Masses:
+class MassesConfig:
     """Nominal masses and inertias (docs/PLANT.md "Parameters")."""
 
     slider: float = key(positive())
@@ -117,8 +117,8 @@ class Masses:
     gravity: float = key(non_negative())
 
 
-def _joints(value: Any, path: str, ctx: Context) -> tuple[Joint, ...]:
-    joints = ctx.check(list_of(section(Joint), max_len=32), value, path)
+def _joints(value: Any, path: str, ctx: Context) -> tuple[JointConfig, ...]:
+    joints = ctx.check(list_of(section(JointConfig), max_len=32), value, path)
     # Uniqueness is checked on the raw entries, so a duplicate is reported even when another
     # key of the same joint is wrong.
     duplicates = False
@@ -143,12 +143,12 @@ _joints.expected = "a list of 1 to 32 joints"
 
 
 @dataclass(frozen=True)
-class Machine:
+class MachineConfig:
     """The machine: joints in motor order and the nominal mechanism."""
 
-    joints: tuple[Joint, ...] = key(_joints)
-    geometry: Geometry = key(section(Geometry))
-    masses: Masses = key(section(Masses))
+    joints: tuple[JointConfig, ...] = key(_joints)
+    geometry: GeometryConfig = key(section(GeometryConfig))
+    masses: MassesConfig = key(section(MassesConfig))
 
 
 # =========================================================================== controller
@@ -225,8 +225,8 @@ def _gain_section(law: str) -> type[_GainSet]:
 #: law name -> its config section (cfg.controller.<law>), generated from the law's PARAMS.
 GAINS: dict[str, type[_GainSet]] = {law: _gain_section(law) for law in CONTROLLERS}
 
-Controller = dataclasses.make_dataclass(
-    "Controller",
+ControllerConfig = dataclasses.make_dataclass(
+    "ControllerConfig",
     [("name", str, key(choice(*CONTROLLERS))),
      *((law, section_cls, key(section(section_cls, post=_check_matrices), default={}))
        for law, section_cls in GAINS.items())],
@@ -252,7 +252,7 @@ _csv_path.expected = "a CSV file path (relative to the config file)"
 
 
 @dataclass(frozen=True)
-class Trajectory:
+class TrajectoryConfig:
     """The reference trajectory and the metric windows (docs/CONTROL.md "Metrics")."""
 
     kind: str = key(choice("electrocoating", "csv"))
@@ -265,7 +265,7 @@ class Trajectory:
                                                    default=[1.0e-3, 1.0e-3, 5.0e-3])
 
 
-def _check_trajectory(traj: Trajectory, path: str, ctx: Context) -> None:
+def _check_trajectory(traj: TrajectoryConfig, path: str, ctx: Context) -> None:
     if traj.kind == "csv" and traj.csv_path is None:
         ctx.add(join(path, "csv_path"), "expected a CSV file path for kind csv, got null")
 
@@ -274,7 +274,7 @@ def _check_trajectory(traj: Trajectory, path: str, ctx: Context) -> None:
 
 
 @dataclass(frozen=True)
-class Realtime:
+class RealtimeConfig:
     """Operating-system measures for the loop thread (each is best effort, warned if refused)."""
 
     sched_fifo: bool = key(flag, default=False)
@@ -286,15 +286,15 @@ class Realtime:
 
 
 @dataclass(frozen=True)
-class Loop:
+class LoopConfig:
     """The fixed-rate control loop."""
 
     rate_hz: float = key(number(0, 10000, lo_open=True), default=1000.0)
     spin_us: int = key(integer(0), default=200)
-    realtime: Realtime = key(section(Realtime), default={})
+    realtime: RealtimeConfig = key(section(RealtimeConfig), default={})
 
 
-def _check_loop(loop: Loop, path: str, ctx: Context) -> None:
+def _check_loop(loop: LoopConfig, path: str, ctx: Context) -> None:
     period_us = 1e6 / loop.rate_hz
     if loop.spin_us >= period_us:
         ctx.add(join(path, "spin_us"),
@@ -321,7 +321,7 @@ _url.expected = URL_FORMS
 
 
 @dataclass(frozen=True)
-class Transport:
+class TransportConfig:
     """How the host reaches the PMAC (or the emulator)."""
 
     url: str = key(_url)
@@ -335,7 +335,7 @@ class Transport:
         return parse_transport_url(self.url)
 
 
-def _check_transport(transport: Transport, path: str, ctx: Context) -> None:
+def _check_transport(transport: TransportConfig, path: str, ctx: Context) -> None:
     if transport.target != "umac":
         return
     endpoint = transport.endpoint
@@ -354,7 +354,7 @@ _p_var = integer(0, 8191, why="a Turbo PMAC P-variable")
 
 
 @dataclass(frozen=True)
-class Safety:
+class SafetyConfig:
     """Supervisor limits and the heartbeat/watchdog link."""
 
     following_error_limit: tuple[float, ...] = key(per_joint(positive(), expand=True))
@@ -368,7 +368,7 @@ class Safety:
     download_watchdog: bool = key(flag, default=True)
 
 
-def _check_safety(safety: Safety, path: str, ctx: Context) -> None:
+def _check_safety(safety: SafetyConfig, path: str, ctx: Context) -> None:
     if safety.heartbeat_echo_var == safety.heartbeat_var:
         ctx.add(join(path, "heartbeat_echo_var"),
                 f"expected a P-variable other than heartbeat_var, got {safety.heartbeat_var}")
@@ -397,7 +397,7 @@ _live.expected = f"false, true (port {DEFAULT_LIVE_PORT} on loopback) or {LIVE_E
 
 
 @dataclass(frozen=True)
-class Logging:
+class LoggingConfig:
     """The MCAP run log."""
 
     enabled: bool = key(flag, default=True)
@@ -414,7 +414,7 @@ class Logging:
 
 
 @dataclass(frozen=True)
-class Coupling:
+class CouplingConfig:
     """Left/right connecting-rod spring-dampers."""
 
     k_lin: float = key(non_negative())
@@ -424,7 +424,7 @@ class Coupling:
 
 
 @dataclass(frozen=True)
-class Friction:
+class FrictionConfig:
     """Viscous + smooth Coulomb friction per joint kind."""
 
     slider_viscous: float = key(non_negative())
@@ -436,7 +436,7 @@ class Friction:
 
 
 @dataclass(frozen=True)
-class Disturbance:
+class DisturbanceConfig:
     """External disturbances; slider_amp[i] acts at slider_freq[i]."""
 
     slider_amp: tuple[float, ...] = key(list_of(non_negative()))
@@ -448,7 +448,7 @@ class Disturbance:
     noise_bandwidth_hz: float = key(positive(), default=5.0)
 
 
-def _check_disturbance(dist: Disturbance, path: str, ctx: Context) -> None:
+def _check_disturbance(dist: DisturbanceConfig, path: str, ctx: Context) -> None:
     if len(dist.slider_freq) != len(dist.slider_amp):
         ctx.add(join(path, "slider_freq"),
                 f"expected {len(dist.slider_amp)} frequencies (one per slider_amp), "
@@ -456,7 +456,7 @@ def _check_disturbance(dist: Disturbance, path: str, ctx: Context) -> None:
 
 
 @dataclass(frozen=True)
-class Bath:
+class BathConfig:
     """The electro-coating bath forces."""
 
     surface_z: float = key(_finite)
@@ -474,7 +474,7 @@ _rel = number(-1, lo_open=True, why="a relative error; the true value must stay 
 
 
 @dataclass(frozen=True)
-class ModelError:
+class ModelErrorConfig:
     """Relative errors of the true plant against the nominal machine."""
 
     load: float = key(_rel)
@@ -484,7 +484,7 @@ class ModelError:
 
 
 @dataclass(frozen=True)
-class Drives:
+class DrivesConfig:
     """Amplifier model."""
 
     screw_efficiency: float = key(number(0, 1, lo_open=True))
@@ -492,7 +492,7 @@ class Drives:
 
 
 @dataclass(frozen=True)
-class Encoders:
+class EncodersConfig:
     """Encoder model."""
 
     bits: int = key(integer(1, 32))
@@ -502,7 +502,7 @@ _side_scale = per_side(positive())
 
 
 @dataclass(frozen=True)
-class Asymmetry:
+class AsymmetryConfig:
     """What makes the two sides differ; every default keeps the paper's symmetric plant."""
 
     com_offset: float = key(_finite, default=0.0)  # m, towards the left side (+)
@@ -513,7 +513,7 @@ class Asymmetry:
     noise_streams: str = key(choice("shared", "per_side"), default="shared")
 
 
-def _check_asymmetry(asym: Asymmetry, path: str, ctx: Context) -> None:
+def _check_asymmetry(asym: AsymmetryConfig, path: str, ctx: Context) -> None:
     # The lever rule gives the left side 1 + 2·offset/rod_length of its half car body.
     if not abs(asym.com_offset) < 0.5 * asym.rod_length:
         ctx.add(join(path, "com_offset"),
@@ -522,22 +522,22 @@ def _check_asymmetry(asym: Asymmetry, path: str, ctx: Context) -> None:
 
 
 @dataclass(frozen=True)
-class Plant:
+class PlantConfig:
     """The emulated reference plant (docs/PLANT.md "Uncertainties"); emulator and simulate only."""
 
     seed: int = key(integer(0))
     uncertainty_scale: float = key(non_negative())
-    coupling: Coupling = key(section(Coupling))
-    friction: Friction = key(section(Friction))
-    disturbance: Disturbance = key(section(Disturbance, post=_check_disturbance))
-    bath: Bath = key(section(Bath))
-    model_error: ModelError = key(section(ModelError))
-    drives: Drives = key(section(Drives))
-    encoders: Encoders = key(section(Encoders))
+    coupling: CouplingConfig = key(section(CouplingConfig))
+    friction: FrictionConfig = key(section(FrictionConfig))
+    disturbance: DisturbanceConfig = key(section(DisturbanceConfig, post=_check_disturbance))
+    bath: BathConfig = key(section(BathConfig))
+    model_error: ModelErrorConfig = key(section(ModelErrorConfig))
+    drives: DrivesConfig = key(section(DrivesConfig))
+    encoders: EncodersConfig = key(section(EncodersConfig))
     servo_hz: float = key(number(100, 20000))
     command_latency_us: float = key(non_negative(), default=0.0)
     command_jitter_us: float = key(non_negative(), default=0.0)
-    asymmetry: Asymmetry = key(section(Asymmetry, post=_check_asymmetry), default={})
+    asymmetry: AsymmetryConfig = key(section(AsymmetryConfig, post=_check_asymmetry), default={})
 
 
 # =========================================================================== the document
@@ -547,14 +547,14 @@ class Plant:
 class Config:
     """A validated configuration; attribute paths are the YAML key paths."""
 
-    machine: Machine = key(section(Machine))
-    controller: Controller = key(section(Controller))
-    trajectory: Trajectory = key(section(Trajectory, post=_check_trajectory))
-    loop: Loop = key(section(Loop, post=_check_loop))
-    transport: Transport = key(section(Transport, post=_check_transport))
-    safety: Safety = key(section(Safety, post=_check_safety))
-    logging: Logging = key(section(Logging))
-    plant: Plant | None = key(optional(section(Plant)), default=None)
+    machine: MachineConfig = key(section(MachineConfig))
+    controller: ControllerConfig = key(section(ControllerConfig))
+    trajectory: TrajectoryConfig = key(section(TrajectoryConfig, post=_check_trajectory))
+    loop: LoopConfig = key(section(LoopConfig, post=_check_loop))
+    transport: TransportConfig = key(section(TransportConfig, post=_check_transport))
+    safety: SafetyConfig = key(section(SafetyConfig, post=_check_safety))
+    logging: LoggingConfig = key(section(LoggingConfig))
+    plant: PlantConfig | None = key(optional(section(PlantConfig)), default=None)
     source: Path = dataclasses.field(default=Path(), compare=False)
     text: str = dataclasses.field(default="", repr=False, compare=False)
 
@@ -587,7 +587,7 @@ def _check_document(cfg: Config, path: str, ctx: Context) -> None:
                     f"expected |e0| <= safety.max_initial_error ({limit:g}), got {e0:g}")
 
 
-_PLANT_EXPECTED = section(Plant).expected
+_PLANT_EXPECTED = section(PlantConfig).expected
 _document = section(Config, post=_check_document)
 
 

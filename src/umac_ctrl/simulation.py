@@ -43,7 +43,7 @@ Progress = Callable[[float], None]
 
 
 @dataclass
-class RunResult:
+class SimulationResult:
     """One closed-loop run: the recorded signals, the metrics and how it ended."""
 
     controller: str
@@ -95,7 +95,7 @@ def simulate_run(
     method: str = PLANT_METHOD,
     rod_load: bool = False,
     progress: Progress | None = None,
-) -> RunResult:
+) -> SimulationResult:
     """Run ``controller`` (default cfg.controller.name) on the plant of ``cfg``.
 
     ``substeps`` integrates the ideal-model plant at dt / substeps (for step-halving checks);
@@ -155,7 +155,7 @@ def simulate_run(
         reason = f"{type(exc).__name__} at t = {k * dt:.3f} s: {exc}"
     kept = k if reason is not None else steps
     u_kept = u_log[:kept]
-    result = RunResult(
+    result = SimulationResult(
         controller=name,
         t=t_log[:kept],
         q=q_log[:kept],

@@ -15,7 +15,7 @@ import pytest
 import yaml
 from config_helpers import EMULATOR, PROTOTYPE, ROOT, emulator_data
 
-from umac_ctrl.config import GAINS, Controller, config_from_text, controller_kwargs
+from umac_ctrl.config import GAINS, ControllerConfig, config_from_text, controller_kwargs
 from umac_ctrl.control import CONTROLLERS, IdentityModel, make_controller
 from umac_ctrl.control.gains import RULES, Param
 from umac_ctrl.validation import BAD, Context, section, yaml_fields
@@ -27,7 +27,7 @@ PARAMS = [(law, name) for law, cls in CONTROLLERS.items() for name in cls.PARAMS
 def _config_accepts(law: str, gains: dict) -> bool:
     """Whether the controller section with ``gains`` under ``law`` validates (6 joints)."""
     ctx = Context("x.yaml", N, Path("."))
-    return ctx.check(section(Controller), {"name": law, law: gains}, "controller") is not BAD
+    return ctx.check(section(ControllerConfig), {"name": law, law: gains}, "controller") is not BAD
 
 
 def _law_accepts(law: str, gains: dict) -> bool:
@@ -55,7 +55,7 @@ def _probes(spec: Param) -> list:
 
 @pytest.mark.parametrize("law", CONTROLLERS)
 def test_each_config_section_is_generated_from_its_law(law):
-    assert [f.name for f in yaml_fields(Controller)] == ["name", *CONTROLLERS]
+    assert [f.name for f in yaml_fields(ControllerConfig)] == ["name", *CONTROLLERS]
     fields = yaml_fields(GAINS[law])
     assert [f.name for f in fields] == list(CONTROLLERS[law].PARAMS)
     assert all(f.metadata["default"] is None for f in fields)  # null: the law's default

@@ -22,7 +22,7 @@ from umac_ctrl.control.metrics import tracking_metrics
 from umac_ctrl.pmac import Pmac, open_transport
 from umac_ctrl.runtime.clock import VirtualClock
 from umac_ctrl.runtime.service import ControlService
-from umac_ctrl.runtime.session import build_controller
+from umac_ctrl.runtime.session import controller_from_config
 from umac_ctrl.runtime.stepped import make_emulator
 from umac_ctrl.runtime.tracking import DEFAULT_BLOCK, RunningMetrics
 from umac_ctrl.trajectory import load_csv
@@ -125,7 +125,7 @@ def _service_for(tmp_path, seconds: float) -> ControlService:
     start = "0.35,0.45,0,0.35,0.45,0"
     csv.write_text(f"t,q1,q2,q3,q4,q5,q6\n0,{start}\n{seconds:g},{start}\n")
     transport = open_transport("sim://", timeout_s=0.02, sim_peer=make_emulator(cfg))
-    return ControlService(cfg, Pmac(transport), build_controller(cfg),
+    return ControlService(cfg, Pmac(transport), controller_from_config(cfg),
                           load_csv(csv, cfg.n_joints), clock=VirtualClock(),
                           expect_emulator=True, realtime=False)
 

@@ -16,8 +16,12 @@ import signal
 import tempfile
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from umac_ctrl.errors import UsageError
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 DEFAULT_ENDPOINT = "127.0.0.1:1025"
 
@@ -77,7 +81,7 @@ def _write_ready(path: Path, endpoints: dict[str, str]) -> None:
         raise
 
 
-def _initial_state(cfg) -> tuple[list[float], list[float]]:
+def _initial_state(cfg: Config) -> tuple[list[float], list[float]]:
     """q_d(0) + the configured initial error, dq_d(0) (interfaces §4)."""
     from umac_ctrl.trajectory import trajectory_from_config
 

@@ -15,6 +15,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from umac_ctrl.commands.dry_run import SCHEMES, emulator_args, emulator_url
 from umac_ctrl.config import default_config_path, load_config, override, parse_transport_url
@@ -33,6 +34,9 @@ from umac_ctrl.runtime.preflight.probe import run_preflight
 from umac_ctrl.runtime.preflight.report import text
 from umac_ctrl.runtime.preflight.store import emulator_link, save
 from umac_ctrl.runtime.session import wall_clock
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 DEFAULT_DURATION_S = 2.0
 
@@ -104,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
             emulator.stop()
 
 
-def _measure(args: argparse.Namespace, cfg, url: str, link: str, *, started: bool) -> int:
+def _measure(args: argparse.Namespace, cfg: Config, url: str, link: str, *, started: bool) -> int:
     timeout_ms = cfg.transport.timeout_ms
     try:
         transport = open_transport(url, timeout_s=timeout_ms * 1e-3,

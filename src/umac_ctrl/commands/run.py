@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from umac_ctrl.errors import UsageError
 from umac_ctrl.runtime.preflight.store import warn_above_preflight
 from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_printer
 from umac_ctrl.runtime.session import run_session
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="do not ask for confirmation before the machine moves")
 
 
-def confirm(cfg) -> bool:
+def confirm(cfg: Config) -> bool:
     """Ask on the terminal; anything but 'yes' declines (so does a closed stdin)."""
     joints = ", ".join(f"#{j.motor} {j.name}" for j in cfg.machine.joints)
     sys.stderr.write(

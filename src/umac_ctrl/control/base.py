@@ -6,7 +6,7 @@ advancing its own state after using it) plus its state accessors. The hot path c
 on arrays this small (the loop calls :meth:`Controller.step_floats` with the floats it
 holds). Each law writes its per-joint formula once (see ``elementwise``) and
 evaluates it three ways: per joint on floats (``_law``, the step), on arrays of many runs
-(``_batch_state`` / ``_batch_law``, which :class:`~umac_ctrl.control.batch.BatchController`
+(``batch_state`` / ``batch_law``, which :class:`~umac_ctrl.control.batch.BatchController`
 uses for Monte Carlo), and on a whole recorded sequence of inputs at once, bit for bit as
 the steps would (``_sequence_law``, for :meth:`Controller.sequence` and so for replay).
 
@@ -68,8 +68,9 @@ class Controller(ABC):
 
     name: ClassVar[str]
     PARAMS: ClassVar[Mapping[str, Param]]
-    #: False only for IFTSTSMC without bias, whose network replaces the model's drift.
-    _use_bias: bool = True
+    #: Whether τ includes the model's bias (False only for IFTSTSMC with use_bias off, whose
+    #: network replaces the model's drift); part of the interface BatchController uses.
+    uses_bias: bool = True
 
     def __init__(self, n: int, model: DynamicsModel, dt: float, gains: Mapping[str, Any]) -> None:
         if not isinstance(n, int | np.integer) or isinstance(n, bool) or n < 1:
@@ -118,7 +119,7 @@ class Controller(ABC):
             _check_finite(q=np.array(q), dq=np.array(dq), q_ref=np.array(q_ref),
                           dq_ref=np.array(dq_ref), ddq_ref=np.array(ddq_ref))
         mv, bias = self._mass_times(q, dq, self._law(q, dq, e, de, ddq_ref))
-        return list(map(sub, bias, mv)) if self._use_bias else list(map(neg, mv))
+        return list(map(sub, bias, mv)) if self.uses_bias else list(map(neg, mv))
 
     def sequence(self, q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray,
                  ddq_ref: np.ndarray) -> dict[str, np.ndarray] | None:
@@ -144,7 +145,7 @@ class Controller(ABC):
         mv, bias = batch_mass_times(q, dq, v, exact=True)
         zeros = np.zeros(shape)
         out = {name: terms.get(name, zeros) for name in TERM_NAMES}
-        out["u"] = bias - mv if self._use_bias else -mv
+        out["u"] = bias - mv if self.uses_bias else -mv
         return out
 
     def _vec(self, x: Any, name: str) -> np.ndarray:
@@ -163,15 +164,15 @@ class Controller(ABC):
         Uses the state as it was before the step, fills ``terms``, then advances the state.
         """
 
-    def _batch_state(self, runs: int) -> dict[str, Any]:
+    def batch_state(self, runs: int) -> dict[str, Any]:
         """The initial state of ``runs`` copies of this law as arrays, with "cols": the
         per-joint constants tiled to (runs, n) (numpy broadcasts along a short last axis
         at several times the cost of same-shape operations)."""
         return {"cols": tuple(np.tile(c, (runs, 1)) for c in self._cols)}
 
     @abstractmethod
-    def _batch_law(self, state: dict[str, Any], q: np.ndarray, dq: np.ndarray, e: np.ndarray,
-                   de: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    def batch_law(self, state: dict[str, Any], q: np.ndarray, dq: np.ndarray, e: np.ndarray,
+                  de: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """``_law`` for (runs, n) arrays: v of every run; advances ``state`` (no terms)."""
 
     @abstractmethod

@@ -38,7 +38,7 @@ class BatchController:
         self.law = law
         self.runs = runs
         self._model = model
-        self._state: dict[str, Any] = law._batch_state(runs)
+        self._state: dict[str, Any] = law.batch_state(runs)
 
     @property
     def name(self) -> str:
@@ -53,7 +53,7 @@ class BatchController:
         (``hil_sim.batch.BatchPlant.model_terms`` does so along with the plant's own); the
         model must then have ``terms_times(terms, v)``, as ``NominalModel`` has.
         """
-        v = self.law._batch_law(self._state, q, dq, q - q_ref, dq - dq_ref, ddq_ref)
+        v = self.law.batch_law(self._state, q, dq, q - q_ref, dq - dq_ref, ddq_ref)
         mv, bias = (self._model.batch_mass_times(q, dq, v) if terms is None
                     else self._model.terms_times(terms, v))
-        return bias - mv if self.law._use_bias else -mv
+        return bias - mv if self.law.uses_bias else -mv

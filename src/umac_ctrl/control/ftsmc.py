@@ -47,7 +47,7 @@ class Ftsmc(Controller):
         self.terms.a_eq[:] = a_k
         return v
 
-    def _batch_law(self, state, q, dq, e, de, ddq):
+    def batch_law(self, state, q, dq, e, de, ddq):
         return ftsmc_joint(e, de, ddq, *state["cols"], ARRAY)[0]
 
     def _sequence_law(self, q, dq, e, de, ddq):

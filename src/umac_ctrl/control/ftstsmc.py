@@ -64,7 +64,7 @@ class Ftstsmc(TwistingController):
         self._advance(s_k, a_k, w_next)
         return v
 
-    def _batch_law(self, state, q, dq, e, de, ddq):
+    def batch_law(self, state, q, dq, e, de, ddq):
         x, _, _, wdot = ftstsmc_joint(e, de, ddq, *state["cols"], self._uniform, ARRAY)
         v = x - state["w"]
         state["w"] = state["w"] + self.dt * wdot

@@ -52,7 +52,7 @@ class Ftstsmc1(TwistingController):
         self._advance(s_k, a_k, w_next)
         return v
 
-    def _batch_law(self, state, q, dq, e, de, ddq):
+    def batch_law(self, state, q, dq, e, de, ddq):
         x, _, _, wdot = ftstsmc1_joint(e, de, ddq, *state["cols"], ARRAY)
         v = x - state["w"]
         state["w"] = state["w"] + self.dt * wdot

@@ -107,7 +107,7 @@ class Iftstsmc(TwistingController):
         self._w_max_floats = self._w_max.tolist()
         self.gains["centres"] = centres.tolist()
         self.gains["w0"] = w0.tolist()
-        self._use_bias = p["use_bias"]
+        self.uses_bias = p["use_bias"]
         self._uniform = p["w_law"] == "uniform"
         self._paper_adapt = p["adapt"] == "paper"
         self._rbf = RbfJoints(centres, np.array(p["width"]), np.array(p["q_center"]),
@@ -133,12 +133,12 @@ class Iftstsmc(TwistingController):
         self._wnorm = self._rbf.adapt(coef, self._leak_floats, self._w_max_floats)
         return v
 
-    def _batch_state(self, runs: int) -> dict[str, Any]:
+    def batch_state(self, runs: int) -> dict[str, Any]:
         """{"cols": the tiled constants, "w": zeros (runs, n), "rbf": networks with Ŵ₀ in
         every run}."""
-        return {**super()._batch_state(runs), "rbf": self._rbf.for_runs(runs)}
+        return {**super().batch_state(runs), "rbf": self._rbf.for_runs(runs)}
 
-    def _batch_law(self, state, q, dq, e, de, ddq):
+    def batch_law(self, state, q, dq, e, de, ddq):
         rbf = state["rbf"]
         x, _, _, wdot, coef = iftstsmc_joint(e, de, ddq, *state["cols"], self._uniform,
                                              self._paper_adapt, ARRAY)

@@ -32,7 +32,7 @@ class Pd(Controller):
         return [pd_joint(ei, dei, ddi, kp, kd)
                 for ei, dei, ddi, (kp, kd) in zip(e, de, ddq, self._rows, strict=True)]
 
-    def _batch_law(self, state, q, dq, e, de, ddq):
+    def batch_law(self, state, q, dq, e, de, ddq):
         return pd_joint(e, de, ddq, *state["cols"])
 
     def _sequence_law(self, q, dq, e, de, ddq):

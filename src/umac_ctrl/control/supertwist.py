@@ -69,9 +69,9 @@ class TwistingController(Controller):
         self._expect_keys(snap, ("w",))
         self._w = self._state_array(snap, "w", (self.n,)).tolist()
 
-    def _batch_state(self, runs: int) -> dict[str, Any]:
+    def batch_state(self, runs: int) -> dict[str, Any]:
         """{"cols": the tiled constants, "w": zeros (runs, n)}."""
-        return {**super()._batch_state(runs), "w": np.zeros((runs, self.n))}
+        return {**super().batch_state(runs), "w": np.zeros((runs, self.n))}
 
     def _w_sequence(self, wdot: np.ndarray) -> np.ndarray:
         """w before each of K steps with rates ẇ (K, n): the forward-Euler sums, in order."""

@@ -102,7 +102,7 @@ def _model(log: RunLog, cfg: Config | None):
     return NominalModel(cfg.machine.geometry, cfg.machine.masses)
 
 
-def build_controller(log: RunLog, controller: str | None = None,
+def controller_from_log(log: RunLog, controller: str | None = None,
                      gains_file: Path | None = None):
     """The controller to replay and whether it is a counterfactual (see module docstring)."""
     run = log.run
@@ -134,7 +134,7 @@ def build_controller(log: RunLog, controller: str | None = None,
 def replay(log: RunLog, controller: str | None = None,
            gains_file: Path | None = None) -> ReplayResult:
     """Step a fresh controller over the logged cycles and compare its outputs with the log."""
-    ctrl, counterfactual = build_controller(log, controller, gains_file)
+    ctrl, counterfactual = controller_from_log(log, controller, gains_file)
     st, lp = log.state, log.loop
     cycles = st["cycle"]
     # The cycle index also jumps where the scheduler skipped a late deadline; the controller

@@ -239,7 +239,7 @@ def writebuffer_packets(lines: Sequence[ProgramLine]) -> list[tuple[bytes, list[
 
 
 @dataclass(frozen=True, slots=True)
-class Buffer:
+class DownloadBlock:
     """An ``OPEN PROG|PLC n … CLOSE`` block of a download: what ``LIST`` should show."""
 
     kind: str
@@ -250,9 +250,9 @@ class Buffer:
 _OPEN = re.compile(r"OPEN\s*(PROG|PLC)\s*(\d+)(\s*CLEAR)?", re.I)
 
 
-def buffers(lines: Sequence[ProgramLine]) -> list[Buffer]:
+def buffers(lines: Sequence[ProgramLine]) -> list[DownloadBlock]:
     """The program buffers a download opens, with their bodies."""
-    found: list[Buffer] = []
+    found: list[DownloadBlock] = []
     current: tuple[str, int, list[ProgramLine]] | None = None
     for line in lines:
         m = _OPEN.fullmatch(line.text.strip())
@@ -263,7 +263,7 @@ def buffers(lines: Sequence[ProgramLine]) -> list[Buffer]:
         elif normalise(line.text) == "CLOSE":
             if current is None:
                 raise ProgramError(f"{line.where}: CLOSE without OPEN")
-            found.append(Buffer(current[0], current[1], tuple(current[2])))
+            found.append(DownloadBlock(current[0], current[1], tuple(current[2])))
             current = None
         elif current is not None:
             current[2].append(line)
@@ -277,7 +277,7 @@ def normalise(text: str) -> str:
     return "".join(text.split()).upper()
 
 
-def listing_mismatch(buffer: Buffer, listed: Sequence[str]) -> str | None:
+def listing_mismatch(buffer: DownloadBlock, listed: Sequence[str]) -> str | None:
     """None if ``listed`` (LIST output) matches the downloaded body, else a description naming
     the first differing source line. Whitespace, case, a trailing RETURN and the way the
     controller splits or joins lines do not count."""

@@ -7,11 +7,15 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from umac_ctrl.config import CONTROLLERS, default_config_path, load_config, override
 from umac_ctrl.errors import UsageError
 from umac_ctrl.logs.live_address import parse_live, require_sdk
 from umac_ctrl.runtime.service import RunResult
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, *, default_config: bool) -> None:
@@ -33,7 +37,7 @@ def add_common_arguments(parser: argparse.ArgumentParser, *, default_config: boo
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def check_live(cfg, command: str) -> None:
+def check_live(cfg: Config, command: str) -> None:
     """Refuse live streaming without the SDK or without a log; warn of a non-loopback host."""
     live = cfg.logging.live
     if live is None:
@@ -87,7 +91,7 @@ def _num(x):
     return x if isinstance(x, int | float) and math.isfinite(x) else None
 
 
-def to_json(result: RunResult, cfg) -> dict:
+def to_json(result: RunResult, cfg: Config) -> dict:
     """The ``--json`` object of a dry-run/run (docs/DESIGN.md "Command line")."""
     loop = result.loop
     lat = loop.get("lateness_us", {})
@@ -122,7 +126,7 @@ def _fmt(x) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
-def table(result: RunResult, cfg) -> str:
+def table(result: RunResult, cfg: Config) -> str:
     """The human-readable result: metrics per joint and the loop statistics."""
     lines = [f"controller {result.controller}   stop: {result.stop_reason}"]
     if result.identity:
@@ -157,7 +161,7 @@ def table(result: RunResult, cfg) -> str:
     return "\n".join(lines)
 
 
-def finish(args: argparse.Namespace, result: RunResult, cfg) -> int:
+def finish(args: argparse.Namespace, result: RunResult, cfg: Config) -> int:
     """Print the result (table or JSON) and return the exit code."""
     if sys.stderr.isatty():
         sys.stderr.write("\n")

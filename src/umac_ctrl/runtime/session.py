@@ -11,6 +11,7 @@ import importlib.resources
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from umac_ctrl.config import controller_kwargs
 from umac_ctrl.control import make_controller
@@ -23,21 +24,24 @@ from umac_ctrl.runtime.clock import Clock, MonotonicClock
 from umac_ctrl.runtime.service import ControlService, RunResult
 from umac_ctrl.trajectory import trajectory_from_config
 
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
-def build_controller(cfg):
+
+def controller_from_config(cfg: Config):
     """The configured controller on the machine's nominal model, at the loop period."""
     model = NominalModel(cfg.machine.geometry, cfg.machine.masses)
     return make_controller(cfg.controller.name, cfg.n_joints, model, 1.0 / cfg.loop.rate_hz,
                            **controller_kwargs(cfg))
 
 
-def default_log_path(cfg, now: _dt.datetime | None = None) -> Path:
+def default_log_path(cfg: Config, now: _dt.datetime | None = None) -> Path:
     """``<logging.dir>/<UTC timestamp>-<controller>.mcap`` (relative dirs: to the CWD)."""
     now = now or _dt.datetime.now(_dt.UTC)
     return Path(cfg.logging.dir) / f"{now:%Y%m%dT%H%M%S}-{cfg.controller.name}.mcap"
 
 
-def watchdog_program(cfg) -> list[ProgramLine] | None:
+def watchdog_program(cfg: Config) -> list[ProgramLine] | None:
     """The packaged watchdog PLC preprocessed for ``cfg.safety`` (None: not downloaded)."""
     safety = cfg.safety
     if not safety.download_watchdog:
@@ -48,7 +52,7 @@ def watchdog_program(cfg) -> list[ProgramLine] | None:
         echo_var=safety.heartbeat_echo_var, timeout_ms=safety.watchdog_timeout_ms))
 
 
-def wall_clock(cfg) -> MonotonicClock:
+def wall_clock(cfg: Config) -> MonotonicClock:
     """The loop's real clock with the configured spin before each deadline."""
     return MonotonicClock(spin_ns=cfg.loop.spin_us * 1000)
 
@@ -72,7 +76,7 @@ def run_session(
     its URL is printed on stderr.
     """
     clock = clock or wall_clock(cfg)
-    controller = build_controller(cfg)
+    controller = controller_from_config(cfg)
     trajectory = trajectory_from_config(cfg)
     watchdog = watchdog_program(cfg)
     logger = None

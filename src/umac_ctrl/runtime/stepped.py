@@ -25,9 +25,10 @@ from umac_ctrl.trajectory import trajectory_from_config
 
 if TYPE_CHECKING:
     from hil_sim.faults import FaultConfig
+    from umac_ctrl.config import Config
 
 
-def make_emulator(cfg):
+def make_emulator(cfg: Config):
     """An emulator in stepped mode for ``cfg``, its plant at q_d(0) + initial_error, q̇_d(0)
     (hil_sim is imported only when needed)."""
     from hil_sim.emulator import Emulator
@@ -100,7 +101,7 @@ class SteppedLink:
         return [Delivery(at, p) for p in out.packets if p]
 
 
-def stepped_run(cfg, *, emulator=None, link: SteppedLink | None = None,
+def stepped_run(cfg: Config, *, emulator=None, link: SteppedLink | None = None,
                 duration: float | None = None, log_path: Path | None = None,
                 expect_emulator: bool = True,
                 on_stats: Callable[[dict], None] | None = None) -> RunResult:

@@ -12,8 +12,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from operator import gt, lt
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 
 class AbortCause(StrEnum):
@@ -71,7 +75,7 @@ class Supervisor:
         self._lo, self._hi, self._fe = self.lo.tolist(), self.hi.tolist(), self.fe_limit.tolist()
 
     @classmethod
-    def from_config(cls, cfg) -> Supervisor:
+    def from_config(cls, cfg: Config) -> Supervisor:
         """From ``cfg.machine.joints`` and ``cfg.safety``."""
         joints = cfg.machine.joints
         return cls(

@@ -10,27 +10,31 @@ joints on the reference is not timed.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from umac_ctrl.pmac.exchange import CycleExchange
 from umac_ctrl.runtime.cycle import ControlCycle
-from umac_ctrl.runtime.session import build_controller
+from umac_ctrl.runtime.session import controller_from_config
 from umac_ctrl.runtime.supervisor import Supervisor
 from umac_ctrl.trajectory import trajectory_from_config
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 
 class CycleWork:
     """``work(k)`` computes cycle k and returns the nanoseconds it took (see module doc)."""
 
-    def __init__(self, cfg, servo_hz: float, clock=time.perf_counter_ns) -> None:
+    def __init__(self, cfg: Config, servo_hz: float, clock=time.perf_counter_ns) -> None:
         joints = cfg.machine.joints
         self.motors = [j.motor for j in joints]
         self.exchange = CycleExchange(self.motors, cfg.safety.heartbeat_var,
                                       cfg.safety.heartbeat_echo_var)
         self.supervisor = Supervisor.from_config(cfg)
         self.cpu = np.array([j.counts_per_unit for j in joints], dtype=float)
-        self.cycle = ControlCycle(build_controller(cfg), trajectory_from_config(cfg),
+        self.cycle = ControlCycle(controller_from_config(cfg), trajectory_from_config(cfg),
                                   self.supervisor, self.cpu,
                                   np.array([j.output_scale for j in joints]), servo_hz)
         self.controller = self.cycle.controller.name

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import platform
+from typing import TYPE_CHECKING
 
 from umac_ctrl.pmac import Pmac
 from umac_ctrl.pmac.exchange import CycleExchange
@@ -26,11 +27,14 @@ from umac_ctrl.runtime.preflight.verdict import Verdict, judge
 from umac_ctrl.runtime.preflight.wakeups import measure_wakeups
 from umac_ctrl.runtime.realtime import RealtimeOptions, apply_realtime
 
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
+
 # The Turbo PMAC's default servo period, I10 = 3713 (2.259 kHz), when I10 cannot be read.
 DEFAULT_SERVO_HZ = I10_NUMERATOR * 1000.0 / 3713
 
 
-def run_preflight(cfg, pmac: Pmac, clock: Clock, duration_s: float,
+def run_preflight(cfg: Config, pmac: Pmac, clock: Clock, duration_s: float,
                   baud: int | None = None) -> tuple[dict, Verdict]:
     """Measure and judge: the ``--json`` object of ``umac-ctrl preflight`` and the verdict.
 

@@ -14,8 +14,12 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from umac_ctrl.runtime.preflight.verdict import Verdict
+
+if TYPE_CHECKING:
+    from umac_ctrl.config import Config
 
 FILE_NAME = "preflight.json"
 
@@ -25,11 +29,11 @@ def emulator_link(scheme: str, emulator_args: list[str] | tuple[str, ...] = ()) 
     return " ".join(["emulator", scheme, *emulator_args])
 
 
-def _path(cfg) -> Path:
+def _path(cfg: Config) -> Path:
     return Path(cfg.logging.dir) / FILE_NAME
 
 
-def _key(cfg, link: str) -> str:
+def _key(cfg: Config, link: str) -> str:
     return f"{Path(cfg.source).resolve()}|{link}"
 
 
@@ -41,7 +45,7 @@ def _entries(path: Path) -> dict:
     return data if isinstance(data, dict) else {}
 
 
-def save(cfg, link: str, verdict: Verdict, now: _dt.datetime | None = None) -> Path | None:
+def save(cfg: Config, link: str, verdict: Verdict, now: _dt.datetime | None = None) -> Path | None:
     """Record ``verdict`` for ``cfg`` and ``link``; the file's path, or None if it cannot be
     written (a read-only run directory does not fail the preflight)."""
     path = _path(cfg)
@@ -60,13 +64,13 @@ def save(cfg, link: str, verdict: Verdict, now: _dt.datetime | None = None) -> P
     return path
 
 
-def last(cfg, link: str) -> dict | None:
+def last(cfg: Config, link: str) -> dict | None:
     """The stored verdict for ``cfg`` and ``link`` (None when there is none)."""
     entry = _entries(_path(cfg)).get(_key(cfg, link))
     return entry if isinstance(entry, dict) else None
 
 
-def rate_warning(cfg, link: str) -> str | None:
+def rate_warning(cfg: Config, link: str) -> str | None:
     """Why loop.rate_hz is above the last preflight's verdict for ``cfg`` over ``link``
     (None when it is not, or no preflight is stored)."""
     entry = last(cfg, link)
@@ -81,7 +85,7 @@ def rate_warning(cfg, link: str) -> str | None:
             "--rate or loop.rate_hz, or run `umac-ctrl preflight` again")
 
 
-def warn_above_preflight(cfg, link: str, command: str) -> None:
+def warn_above_preflight(cfg: Config, link: str, command: str) -> None:
     """Print :func:`rate_warning` as one line on stderr, if there is one."""
     warning = rate_warning(cfg, link)
     if warning:
