@@ -15,6 +15,7 @@ The encoders use ``machine.joints[i].counts_per_unit``, the same scale the host 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -49,36 +50,64 @@ class Amplifiers:
         return np.array(self.forces(pct))
 
 
+_COUNTER_SPAN = 2**63  # an int64 counter holds [-2**63, 2**63)
+
+
 class Encoders:
     """Six absolute encoders sampled on servo ticks.
 
     ``counts(q)`` is the position in whole counts; ``sample(q)`` (once per servo tick) updates
     ``position`` (counts) and ``velocity``, the mean count difference per servo cycle over the
-    last ``velocity_window`` ticks (the PMAC's filtered ``#nV``).
+    last ``velocity_window`` ticks (the PMAC's filtered ``#nV``). The work is done on plain
+    ints and floats (``count_list``, ``position_list``, ``velocity_list``): at six values that
+    costs a fraction of numpy's per-call overhead, 2258 times a second; the arrays are built
+    from those lists for the callers that want arrays.
     """
 
     def __init__(self, machine: Any, plant: Any, velocity_window: int = 2) -> None:
-        self.counts_per_unit = np.array([float(j.counts_per_unit) for j in machine.joints])
+        self._cpu = [float(j.counts_per_unit) for j in machine.joints]
+        self.counts_per_unit = np.array(self._cpu)
         self.servo_hz = float(plant.servo_hz)
         if velocity_window < 1:
             raise ValueError("velocity_window must be at least 1 servo tick")
-        self._history = np.zeros((velocity_window + 1, len(machine.joints)), dtype=np.int64)
-        self._primed = False
-        self.position = np.zeros(len(machine.joints), dtype=np.int64)
-        self.velocity = np.zeros(len(machine.joints))
+        self._window = velocity_window
+        self._history: deque[list[int]] = deque(maxlen=velocity_window + 1)
+        self.position_list = [0] * len(self._cpu)
+        self.velocity_list = [0.0] * len(self._cpu)
+
+    def count_list(self, q: Sequence[float]) -> list[int]:
+        """Whole counts for joint positions q (truncated toward −∞, as a counter reads). A
+        position the 64-bit counter cannot hold (NaN, ±inf, beyond ±2⁶³ counts) reads as
+        −2⁶³, as a broken encoder would and as numpy's int64 cast gives on x86: an absurd
+        count that the host's limit check refuses, never an exception in the servo tick."""
+        floor, out = math.floor, []
+        for v, k in zip(q, self._cpu, strict=True):
+            c = float(v) * k
+            out.append(floor(c) if -_COUNTER_SPAN <= c < _COUNTER_SPAN else -_COUNTER_SPAN)
+        return out
 
     def counts(self, q: Sequence[float]) -> np.ndarray:
-        """Whole counts for joint positions q (truncated toward −∞, as a counter reads)."""
-        return np.floor(np.asarray(q, dtype=float) * self.counts_per_unit).astype(np.int64)
+        """``count_list`` as an int64 array."""
+        return np.array(self.count_list(q), dtype=np.int64)
 
     def sample(self, q: Sequence[float]) -> None:
         """One servo tick: read the counts and update the filtered velocity."""
-        c = self.counts(q)
+        c = self.count_list(q)
         hist = self._history
-        if not self._primed:
-            hist[:] = c  # start at rest rather than with a jump from zero
-            self._primed = True
-        hist[:-1] = hist[1:]
-        hist[-1] = c
-        self.position[:] = c
-        self.velocity[:] = (hist[-1] - hist[0]) / (len(hist) - 1)
+        if not hist:
+            hist.extend([c] * self._window)  # start at rest, not with a jump from zero
+        hist.append(c)
+        w = self._window
+        # float() of the int difference, then a float division: numpy's int64 arithmetic.
+        self.velocity_list = [float(a - b) / w for a, b in zip(c, hist[0], strict=True)]
+        self.position_list = c
+
+    @property
+    def position(self) -> np.ndarray:
+        """The counts of the last sample, int64."""
+        return np.array(self.position_list, dtype=np.int64)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The filtered velocity of the last sample, counts per servo cycle."""
+        return np.array(self.velocity_list)

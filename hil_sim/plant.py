@@ -1,4 +1,4 @@
-"""The emulated mechanism: the true plant of PLANT.md, both sides, as ẋ = f(t, x, τ).
+"""The emulated mechanism: the true plant of docs/PLANT.md, both sides, as ẋ = f(t, x, τ).
 
 State x = [q(6), q̇(6)] in joint units (m, rad), τ the joint forces/torques (N, N·m). On top of
 the rigid-body dynamics of ``umac_ctrl.mechanism`` (with the model error applied) come the
@@ -319,6 +319,7 @@ class Plant:
             side_rngs=side_streams(self.seed)[:2] if asym.noise_streams == "per_side" else None,
         )
         self.t_in = [math.inf, math.inf]
+        self._heights: list[tuple | None] = [None, None]  # see _height
 
     def reset(self) -> None:
         """Forget the bath entry (a new run); the disturbance keeps its seeded draws."""
@@ -371,14 +372,27 @@ class Plant:
         there (the slam switches on at t_in), or None.
         """
         new = None
-        for side, (k, p) in enumerate(((0, self.coeffs.left), (3, self.coeffs.right))):
-            if self.t_in[side] == math.inf:
-                z0 = point_z(p, x0[k], x0[k + 1])
-                t_in = entry_time(self.coeffs, t0, z0, t1, point_z(p, x1[k], x1[k + 1]))
-                if t_in is not None:
-                    self.t_in[side] = t_in
-                    new = t_in if new is None else min(new, t_in)
+        c, t_in = self.coeffs, self.t_in
+        for side, k, p in ((0, 0, c.left), (1, 3, c.right)):
+            if t_in[side] == math.inf:
+                z0 = self._height(side, p, x0[k], x0[k + 1])
+                z1 = self._height(side, p, x1[k], x1[k + 1])
+                entry = entry_time(c, t0, z0, t1, z1)
+                if entry is not None:
+                    t_in[side] = entry
+                    new = entry if new is None else min(new, entry)
         return new
+
+    def _height(self, side: int, p: SideParams, q1: float, q2: float) -> float:
+        """``point_z(p, q1, q2)``, remembered for the last (p, q1, q2) of each side: one step's
+        end is the next one's start, so this halves the kinematics ``observe`` runs per step.
+        The same objects (``is``), not equal values, so a hit always gives the same bits."""
+        last = self._heights[side]
+        if last is not None and last[0] is p and last[1] is q1 and last[2] is q2:
+            return last[3]
+        z = point_z(p, q1, q2)
+        self._heights[side] = (p, q1, q2, z)
+        return z
 
     def stiffness(self) -> float:
         """The fastest friction decay rate, 1/s (see ``friction_rate``)."""

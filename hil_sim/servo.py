@@ -136,7 +136,7 @@ class WiredPlant:
         # vertical axes; a braked joint stays where it was when the brake engaged.
         n = len(self.motors)
         self.brake_at: list[float | None] = [float(x) for x in self.sim.x[:n]]
-        self.encoders.sample(self.sim.q)
+        self.encoders.sample(self.sim.x[:n])
 
     def inertia(self) -> list[float]:
         """The nominal model's diagonal inertia of every joint at the present pose."""
@@ -213,10 +213,10 @@ def servo_tick(state: ControllerState, wired: WiredPlant, dt_ms: float) -> None:
         wired.set_brake(k, m.mode is _KILLED)
     wired.step(outputs)
     enc = wired.encoders
-    for n, p, v in zip(wired_set, enc.position.tolist(), enc.velocity.tolist(), strict=True):
+    for n, p, v in zip(wired_set, enc.position_list, enc.velocity_list, strict=True):
         m = motors[n]
         m.actual = float(p)
-        m.velocity = float(v)
+        m.velocity = v
     for m in motors.values():
         if m.n not in wired_set:
             if m.mode is _CLOSED:

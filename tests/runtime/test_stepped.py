@@ -126,8 +126,7 @@ def test_the_loop_keeps_no_memory_per_cycle(cfg, tmp_path):
         (lambda emu: emu.command("DISABLE PLC 1"), "heartbeat_echo"),  # echo stops
         # A NaN in the plant never reaches the controller as NaN: the emulated encoder turns
         # it into an absurd count (as a broken encoder would), which the limit check refuses.
-        pytest.param(lambda emu: emu.offset(1, math.nan), "joint_limit",
-                     marks=pytest.mark.filterwarnings("ignore:invalid value encountered in cast")),
+        (lambda emu: emu.offset(1, math.nan), "joint_limit"),
     ],
 )
 def test_abort_causes_end_with_motors_killed(cfg, tmp_path, push, cause):

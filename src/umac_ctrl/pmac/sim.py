@@ -13,13 +13,9 @@ import heapq
 import itertools
 from typing import NamedTuple, Protocol, runtime_checkable
 
-from umac_ctrl.pmac import codec
 from umac_ctrl.pmac.codec import DEFAULT_FRAMING, Framing
 from umac_ctrl.pmac.errors import PmacTimeout
 from umac_ctrl.pmac.transport import EthernetTransport
-
-_READREADY = codec.encode_readready()
-_NOT_READY = b"\x00\x00"  # READREADY's reply when nothing more is waiting
 
 
 class SimPeer(Protocol):
@@ -55,20 +51,22 @@ class SimLink(Protocol):
 
 
 class InstantLink:
-    """A :class:`SimPeer` as a link without time: replies arrive at once, waits are free."""
+    """A :class:`SimPeer` as a link whose replies arrive at once; its clock moves only when
+    waited on, so a wait costs no real time and a deadline still comes."""
 
     def __init__(self, peer: SimPeer) -> None:
         self.peer = peer
+        self._t = 0.0
 
     def now(self) -> float:
-        return 0.0
+        return self._t
 
     def wait_until(self, t: float) -> None:
-        pass
+        self._t = max(self._t, t)
 
     def send(self, packet: bytes) -> list[Delivery]:
         reply = self.peer.handle_request(packet)
-        return [Delivery(0.0, reply)] if reply else []
+        return [Delivery(self._t, reply)] if reply else []
 
 
 class SimTransport(EthernetTransport):
@@ -87,18 +85,15 @@ class SimTransport(EthernetTransport):
         self._inbox: list[tuple[float, int, bytes]] = []
         self._order = itertools.count()
 
-    def _deadline(self) -> float:
-        return self.link.now() + self.timeout_s
+    def _now(self) -> float:
+        return self.link.now()
+
+    def _pause(self, seconds: float) -> None:
+        self.link.wait_until(self.link.now() + seconds)
 
     def _send_raw(self, data: bytes, deadline: float) -> None:
-        deliveries = self.link.send(data)
-        for at, reply in deliveries:
+        for at, reply in self.link.send(data):
             heapq.heappush(self._inbox, (at, next(self._order), reply))
-        if data == _READREADY and any(d.data == _NOT_READY for d in deliveries):
-            # Nothing ready: the base class polls on until the deadline by time.monotonic(),
-            # seconds since boot, which are past any stepped run's deadline, so it gives up at
-            # once; run the link's time to the deadline that polling would have reached.
-            self.link.wait_until(deadline)
 
     def _arrived_by(self, t: float) -> bool:
         return bool(self._inbox) and self._inbox[0][0] <= t

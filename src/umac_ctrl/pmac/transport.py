@@ -156,8 +156,16 @@ class Transport(ABC):
         except PmacCommError:
             self.counters.errors += 1  # the next request reports the link state
 
+    def _now(self) -> float:
+        """The link's clock (s): the wall clock here, the link's own clock in-process."""
+        return time.monotonic()
+
+    def _pause(self, seconds: float) -> None:
+        """Let ``seconds`` of the link's clock pass."""
+        time.sleep(seconds)
+
     def _deadline(self) -> float:
-        return time.monotonic() + self.timeout_s
+        return self._now() + self.timeout_s
 
     def _exchange(self, packet: bytes, collector: Collector, deadline: float) -> None:
         """Send one packet or line and read until ``collector`` completes or its packet ends."""
@@ -274,10 +282,10 @@ class EthernetTransport(Transport):
             raise PmacProtocolError(f"short READREADY reply {ready.value()!r}")
         if ready.value()[0]:
             self._exchange(codec.encode_getbuffer(), asm, deadline)
-        elif time.monotonic() >= deadline:
+        elif self._now() >= deadline:
             raise PmacTimeout("long reply never completed")
         else:
-            time.sleep(_READREADY_POLL_S)  # still being produced; do not spin on the link
+            self._pause(_READREADY_POLL_S)  # still being produced; do not spin on the link
 
     def _write_buffer_request(self, data: bytes) -> codec.WriteBufferStatus:
         status = FixedReply(4)
