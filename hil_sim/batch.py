@@ -120,7 +120,7 @@ class BatchPlant:
 
     Same interface as ``hil_sim.plant.Plant`` (``derivative_list``, ``observe``, ``stiffness``,
     the state layout methods) with arrays of runs in place of floats; step it with
-    ``hil_sim.simulation.PlantSim``. The state is side-major: six arrays of 2R, [q1, q2, φ,
+    ``hil_sim.plant_sim.PlantSim``. The state is side-major: six arrays of 2R, [q1, q2, φ,
     q̇1, q̇2, φ̇] of the left side's runs followed by the right side's, so that one array
     operation serves both sides (numpy's cost here is per call, not per element).
     A run whose state leaves the workspace turns NaN without disturbing the others.

@@ -25,7 +25,7 @@ from typing import Any
 from hil_sim.drives import Amplifiers, Encoders
 from hil_sim.integrators import PLANT_METHOD, substeps
 from hil_sim.plant import Plant
-from hil_sim.simulation import PlantSim
+from hil_sim.plant_sim import PlantSim
 from hil_sim.state import ControllerState, Motor, MotorMode
 
 _KILLED, _OPEN, _CLOSED = MotorMode.KILLED, MotorMode.OPEN_LOOP, MotorMode.CLOSED_LOOP

@@ -28,7 +28,7 @@ from hil_sim.batch import BatchPlant
 from hil_sim.drives import Amplifiers, Encoders
 from hil_sim.integrators import PLANT_METHOD
 from hil_sim.plant import Plant
-from hil_sim.simulation import PlantSim
+from hil_sim.plant_sim import PlantSim
 from umac_ctrl.config import controller_kwargs
 from umac_ctrl.control import make_controller
 from umac_ctrl.control.batch import BatchController

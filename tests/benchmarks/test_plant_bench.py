@@ -12,7 +12,7 @@ import pytest
 from hil_sim.batch import BatchPlant
 from hil_sim.integrators import METHODS
 from hil_sim.plant import Plant
-from hil_sim.simulation import PlantSim
+from hil_sim.plant_sim import PlantSim
 from umac_ctrl.config import default_config_path, load_config
 from umac_ctrl.mechanism import inverse_kinematics
 from umac_ctrl.simulation import simulate_batch, simulate_run

@@ -90,7 +90,7 @@ def test_nominal_model_fused_and_batched_forms_agree():
 
 def test_step_with_the_models_terms_from_the_plant_equals_the_step_that_evaluates_them():
     from hil_sim.batch import BatchPlant
-    from hil_sim.simulation import PlantSim
+    from hil_sim.plant_sim import PlantSim
 
     plant = BatchPlant(CFG.machine, CFG.plant, runs=RUNS, seed=2)
     model = plant.nominal_model()

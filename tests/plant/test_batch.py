@@ -8,7 +8,7 @@ import pytest
 
 from hil_sim.batch import BatchPlant
 from hil_sim.plant import Plant
-from hil_sim.simulation import PlantSim
+from hil_sim.plant_sim import PlantSim
 from umac_ctrl.mechanism import inverse_kinematics
 
 

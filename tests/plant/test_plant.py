@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hil_sim.plant import Plant, point_z
-from hil_sim.simulation import PlantSim
+from hil_sim.plant_sim import PlantSim
 from umac_ctrl.mechanism import inverse_kinematics, lower_intersection, side_terms
 
 TOP = (0.0725, -0.70, 0.0)
