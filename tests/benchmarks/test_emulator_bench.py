@@ -6,19 +6,16 @@ Run: python -m pytest tests/benchmarks/test_emulator_bench.py -m benchmark --ben
 
 from __future__ import annotations
 
-import json
 import os
-import signal
 import socket
 import struct
-import subprocess
-import sys
 import time
 
 import pytest
 
 from hil_sim.emulator import Emulator
 from umac_ctrl.config import default_config_path, load_config
+from umac_ctrl.runtime.emulator_process import EmulatorProcess
 
 pytestmark = pytest.mark.benchmark
 
@@ -57,33 +54,15 @@ def test_servo_tick(benchmark, cfg):
     assert benchmark.stats.stats.median < 1.0 / cfg.plant.servo_hz
 
 
-def _control(endpoint: str, req: dict) -> dict:
-    host, port = endpoint.rsplit(":", 1)
-    with socket.create_connection((host, int(port)), timeout=5) as c:
-        c.sendall(json.dumps(req).encode() + b"\n")
-        data = b""
-        while not data.endswith(b"\n"):
-            data += c.recv(65536)
-    return json.loads(data)
-
-
-def test_realtime_clock_under_udp_load(cfg, tmp_path):
+def test_realtime_clock_under_udp_load(cfg):
     """`umac-ctrl emulator` in its own process, as in use; 1000 cycle exchanges per second."""
-    ready = tmp_path / "ready.json"
-    proc = subprocess.Popen([sys.executable, "-m", "umac_ctrl.cli", "emulator", "--udp",
-                             "127.0.0.1:0", "--ready-file", str(ready)],
-                            stdout=subprocess.DEVNULL)  # fmt: skip
-    try:
-        while not ready.exists():
-            assert proc.poll() is None
-            time.sleep(0.05)
-        ends = json.loads(ready.read_text())
-        host, port = ends["udp"].rsplit(":", 1)
+    with EmulatorProcess(default_config_path(), tcp=False, udp=True) as emulator:
+        host, port = emulator.endpoints["udp"].rsplit(":", 1)
         seconds, rate = 10.0, 1000.0
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.settimeout(0.5)
             s.connect((host, int(port)))
-            before = _control(ends["control"], {"cmd": "state"})
+            before = emulator.control({"cmd": "state"})
             rtts, lost = [], 0
             t0 = time.monotonic()
             for k in range(int(seconds * rate)):
@@ -100,11 +79,8 @@ def test_realtime_clock_under_udp_load(cfg, tmp_path):
                     lost += 1
                     continue
                 rtts.append(time.perf_counter() - sent)
-            after = _control(ends["control"], {"cmd": "state"})
+            after = emulator.control({"cmd": "state"})
             wall = time.monotonic() - t0
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=30)
     ticks = after["ticks"] - before["ticks"]
     missed = after["missed_ticks"] - before["missed_ticks"]
     expected = wall * cfg.plant.servo_hz
@@ -123,26 +99,16 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def test_idle_emulator_cpu(cfg, tmp_path):
+def test_idle_emulator_cpu(cfg):
     """`umac-ctrl emulator` with no client: motors killed, brakes on, its ticks batched."""
-    ready = tmp_path / "ready.json"
-    proc = subprocess.Popen([sys.executable, "-m", "umac_ctrl.cli", "emulator", "--udp",
-                             "127.0.0.1:0", "--ready-file", str(ready)],
-                            stdout=subprocess.DEVNULL)  # fmt: skip
-    try:
-        while not ready.exists():
-            assert proc.poll() is None
-            time.sleep(0.05)
-        ends = json.loads(ready.read_text())
+    with EmulatorProcess(default_config_path(), tcp=False, udp=True) as emulator:
+        pid = emulator.process.pid
         time.sleep(1.0)
-        before = _control(ends["control"], {"cmd": "state"})
-        cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+        before = emulator.control({"cmd": "state"})
+        cpu0, t0 = _cpu_seconds(pid), time.monotonic()
         time.sleep(5.0)
-        cpu, wall = _cpu_seconds(proc.pid) - cpu0, time.monotonic() - t0
-        after = _control(ends["control"], {"cmd": "state"})
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=30)
+        cpu, wall = _cpu_seconds(pid) - cpu0, time.monotonic() - t0
+        after = emulator.control({"cmd": "state"})
     ticks = after["ticks"] - before["ticks"]
     print(f"\nidle emulator: {100 * cpu / wall:.1f} % of a core, {ticks} ticks in {wall:.2f} s")
     assert cpu / wall <= 0.15

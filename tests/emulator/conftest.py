@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import socket
+
 import pytest
+from emu_bytes import address
 
 from hil_sim.emulator import Emulator
 from hil_sim.servers import EmulatorServer
@@ -29,3 +32,10 @@ def served(emu):
     server.start()
     yield server
     server.stop()
+
+
+@pytest.fixture
+def tcp(served):
+    """A TCP connection to ``served``, for raw bytes."""
+    with socket.create_connection(address(served.endpoints["tcp"]), timeout=5) as s:
+        yield s

@@ -19,12 +19,6 @@ UP = 0xC0
 
 
 @pytest.fixture
-def tcp(served):
-    with socket.create_connection(address(served.endpoints["tcp"]), timeout=5) as s:
-        yield s
-
-
-@pytest.fixture
 def udp(served):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.settimeout(5)

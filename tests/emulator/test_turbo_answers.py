@@ -10,7 +10,7 @@ from __future__ import annotations
 import socket
 
 import pytest
-from emu_bytes import address, ends_reply, getresponse, recv_until
+from emu_bytes import ends_reply, getresponse, recv_until
 
 from hil_sim.state import N_MOTORS
 from umac_ctrl.pmac import Pmac, PmacError, open_transport
@@ -20,12 +20,6 @@ PLC = ("OPEN PLC 3 CLEAR", "P1=1", "IF(P1>0)", "P2=P2+1", "ENDIF", "CLOSE")
 
 def err(code: int) -> bytes:
     return b"\x07ERR%03d\r" % code
-
-
-@pytest.fixture
-def tcp(served):
-    with socket.create_connection(address(served.endpoints["tcp"]), timeout=5) as s:
-        yield s
 
 
 @pytest.fixture
