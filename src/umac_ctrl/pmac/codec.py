@@ -1,8 +1,8 @@
 """Wire codec: Ethernet request packets, reply framing for every I3/I6 setting, strict numbers.
 
-Requests are 8-byte big-endian headers plus data (PMAC.md). Replies carry no header, so their end
-is found from the framing bytes; :class:`ReplyAssembler` does that incrementally, for TCP streams
-split or coalesced at any byte and for whole datagrams alike.
+Requests are 8-byte big-endian headers plus data (docs/PMAC.md "Ethernet packets"). Replies carry no
+header, so their end is found from the framing bytes; :class:`ReplyAssembler` does that
+incrementally, for TCP streams split or coalesced at any byte and for whole datagrams alike.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from umac_ctrl.pmac.wire import (
     Request,
 )
 
-# Direction of each request (PMAC.md's "type" column). IPADDRESS is both; see encode_ipaddress.
+# Direction of each request (docs/PMAC.md's "type" column). IPADDRESS is both; see encode_ipaddress.
 _UPLOAD = frozenset(
     {Request.GETLINE, Request.GETMEM, Request.READREADY, Request.CTRL_RESPONSE, Request.GETBUFFER}
 )
@@ -84,7 +84,7 @@ def encode_getbuffer() -> bytes:
 
 def encode_ctrl_response(char: int) -> bytes:
     """CTRL_RESPONSE: a control character, sent as the 16-bit wValue (so on the wire in byte 3;
-    PMAC.md has controllers accept it in either byte of wValue)."""
+    docs/PMAC.md has controllers accept it in either byte of wValue)."""
     if not 0 < char < 0x20:
         raise ValueError(f"not a control character: {char:#x}")
     return encode_request(Request.CTRL_RESPONSE, value=char)
@@ -185,12 +185,13 @@ class Reply:
         return "\n".join(self.lines)
 
 
-_PRINTABLE = re.compile(rb"[\x20-\x7e\r\n]*")
+_PRINTABLE = bytes(range(0x20, 0x7F)) + b"\r\n"  # deleted, they leave only what is not
 _ERR = re.compile(rb"ERR(\d{3})")
-# Bytes that can end a reply or start a special section, per handshake mode. In modes 0 and 1
-# CR and LF count lines or acknowledge; in modes 2 and 3 only ACK ends a normal reply.
-_SPECIAL_ACK = re.compile(rb"[\x00\x02\x06\x07]")
-_SPECIAL_LINES = re.compile(rb"[\x00\x02\x06\x07\r\n]")
+# Runs of bytes that neither end a reply nor start a special section, per handshake mode (a
+# run's end is the next special byte: one C loop, cheaper than a search). In modes 0 and 1 CR
+# and LF count lines or acknowledge; in modes 2 and 3 only ACK ends a normal reply.
+_ORDINARY_ACK = re.compile(rb"[^\x00\x02\x06\x07]*")
+_ORDINARY_LINES = re.compile(rb"[^\x00\x02\x06\x07\r\n]*")
 
 
 class ReplyAssembler:
@@ -198,8 +199,8 @@ class ReplyAssembler:
 
     ``feed`` returns True once the reply is complete; bytes after its end are kept in
     ``leftover``. ``finish(command)`` then parses it: the data lines, or ``PmacError`` for
-    ``<BEL>ERRnnn``, ``PmacBusy`` for a NUL, ``PmacProtocolError`` for anything PMAC.md does not
-    allow. ``expect_lines`` (the number of data lines the command produces, or None if unknown)
+    ``<BEL>ERRnnn``, ``PmacBusy`` for a NUL, ``PmacProtocolError`` for anything docs/PMAC.md does
+    not allow. ``expect_lines`` (the number of data lines the command produces, or None if unknown)
     is needed only under I3 = 0 or 1, which have no ACK; under I3 = 1 with an unknown count, an LF
     that is the last byte received so far is taken as the acknowledgement [unconfirmed heuristic].
     Unsolicited ``<STX>text<CR>`` lines are collected and do not end the reply (ending there, as
@@ -214,14 +215,14 @@ class ReplyAssembler:
         "_lines",
         "_mark",
         "_messages",
+        "_ordinary",
         "_pos",
-        "_special",
         "framing",
     )
 
     def __init__(self, framing: Framing = DEFAULT_FRAMING) -> None:
         self.framing = framing
-        self._special = _SPECIAL_ACK if framing.i3 >= 2 else _SPECIAL_LINES
+        self._ordinary = _ORDINARY_ACK if framing.i3 >= 2 else _ORDINARY_LINES
         self.reset()
 
     def reset(self, expect_lines: int | None = None) -> None:
@@ -263,13 +264,12 @@ class ReplyAssembler:
             return True
         buf = self._buf
         buf += data
-        i3, special = self.framing.i3, self._special
+        i3, ordinary = self.framing.i3, self._ordinary
         while True:
-            m = special.search(buf, self._pos)
-            if m is None:
-                self._pos = len(buf)
+            i = ordinary.match(buf, self._pos).end()
+            if i == len(buf):
+                self._pos = i
                 return False
-            i = m.start()
             b = buf[i]
             if b == ACK:
                 return self._complete("ok", i, i + 1)
@@ -351,7 +351,7 @@ class ReplyAssembler:
 
 
 def _ascii(data: bytes | bytearray, command: str) -> str:
-    if _PRINTABLE.fullmatch(data) is None:
+    if data.translate(None, _PRINTABLE):
         raise PmacProtocolError(f"non-printable bytes in reply to {command!r}: {bytes(data)!r}")
     return data.decode("ascii")
 

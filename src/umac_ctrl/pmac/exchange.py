@@ -87,6 +87,7 @@ class CycleExchange:
         self._shape = re.compile(rf"(?:{NUMBER.pattern}\r){{{self.expect_lines - 1}}}"
                                  rf"{NUMBER.pattern}")
         self._separators = "\r" * (self.expect_lines - 1)  # what a plain reply's join leaves
+        self._all_on, self._all_on_text = [1.0] * self.n, ["1"] * self.n
         self.reading = CycleReading(self.n)
         self._sent = -1  # the heartbeat of the line last encoded
 
@@ -141,13 +142,18 @@ class CycleExchange:
                                     f"sent {heartbeat}")
         n, r = self.n, self.reading
         amps = vals[:n]
-        for a in amps:
-            if a not in _BITS:
-                raise PmacProtocolError(f"amplifier-enabled bit {a!r} is neither 0 nor 1")
+        all_on = amps == self._all_on  # the usual reply: one comparison instead of n
+        if not all_on:
+            for a in amps:
+                if a not in _BITS:
+                    raise PmacProtocolError(f"amplifier-enabled bit {a!r} is neither 0 nor 1")
         echo = vals[-2]
         if echo != int(echo):
             raise PmacProtocolError(f"heartbeat echo {lines[-2]!r} is not an integer")
-        r.amp_enabled[:] = amps
+        if all_on:
+            r.amp_enabled.fill(True)
+        else:
+            r.amp_enabled[:] = amps
         r._counts[:] = vals[n:3 * n]
         r.echo = int(echo)
         return r
@@ -158,7 +164,10 @@ class CycleExchange:
         needed; the join must leave only its own separators (no line holds a CR)."""
         if "\r".join(lines).translate(_PLAIN_DELETE) != self._separators:
             return None
+        n = self.n
         try:
+            if lines[:n] == self._all_on_text:  # the usual reply: every amplifier on
+                return self._all_on + list(map(float, lines[n:]))
             return list(map(float, lines))
         except ValueError:  # e.g. "1-2" or "." : the strict parse names it
             return None
