@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from umac_ctrl.control.elementwise import libm_cos, libm_sin
+from umac_ctrl.libm import libm_cos, libm_sin
 
 N_SIDE = 3
 N_JOINTS = 6
@@ -123,6 +123,8 @@ class SideParams:
     # link's mass in the quadratic forms of J_P.
     quarter1: Any = field(**_DERIVED)
     quarter2: Any = field(**_DERIVED)
+    half1: Any = field(**_DERIVED)  # quarter1 + quarter1 (a doubling is exact)
+    half2: Any = field(**_DERIVED)
     rod1: Any = field(**_DERIVED)  # the links' inertias about their centres (uniform rods)
     rod2: Any = field(**_DERIVED)
     inv_l1sq: Any = field(**_DERIVED)
@@ -141,6 +143,8 @@ class SideParams:
         derived = {
             "quarter1": 0.25 * self.m_link1,
             "quarter2": 0.25 * self.m_link2,
+            "half1": 0.25 * self.m_link1 + 0.25 * self.m_link1,
+            "half2": 0.25 * self.m_link2 + 0.25 * self.m_link2,
             "rod1": self.m_link1 * self.link1 * self.link1 / 12.0,
             "rod2": self.m_link2 * self.link2 * self.link2 / 12.0,
             "inv_l1sq": 1.0 / (self.link1 * self.link1),
@@ -231,12 +235,13 @@ def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[.
         bz = (d2x * n1 - d1x * n2) * inv_det
         # Link angular velocities ψ̇_i = (d_i × ḋ_i)/l_i²: rows of J_ω and the J̇_ω q̇ terms.
         u1, u2 = d1z * a11, d2z * a11
-        w11 = (d1x * (a21 + 1.0) - u1) * p.inv_l1sq
-        w12 = (d1x * a22 + u1) * p.inv_l1sq
-        w21 = (d2x * a21 - u2) * p.inv_l2sq
-        w22 = (d2x * (a22 + 1.0) + u2) * p.inv_l2sq
-        g1 = (d1x * bz - d1z * bx) * p.inv_l1sq
-        g2 = (d2x * bz - d2z * bx) * p.inv_l2sq
+        il1, il2 = p.inv_l1sq, p.inv_l2sq
+        w11 = (d1x * (a21 + 1.0) - u1) * il1
+        w12 = (d1x * a22 + u1) * il1
+        w21 = (d2x * a21 - u2) * il2
+        w22 = (d2x * (a22 + 1.0) + u2) * il2
+        g1 = (d1x * bz - d1z * bx) * il1
+        g2 = (d2x * bz - d2z * bx) * il2
         iw11, iw12 = p.rod1 * w11, p.rod1 * w12
         iw21, iw22 = p.rod2 * w21, p.rod2 * w22
         th = phi / p.ratio
@@ -246,23 +251,24 @@ def make_side_kernel(sqrt: Callable, sin: Callable, cos: Callable) -> Callable[.
         # z entry), expanded so that the ½ appears as the linear terms in a21 and a22.
         a11sq = a11 * a11
         mp, q1_, q2_ = p.m_at_p, p.quarter1, p.quarter2
-        m11 = (p.m_diag1 + mp * (a11sq + a21 * a21) - (q1_ + q1_) * a21
+        m11 = (p.m_diag1 + mp * (a11sq + a21 * a21) - p.half1 * a21
                + iw11 * w11 + iw21 * w21)
         m12 = mp * (a21 * a22 - a11sq) - q1_ * a22 - q2_ * a21 + iw11 * w12 + iw21 * w22
-        m22 = (p.m_diag2 + mp * (a11sq + a22 * a22) - (q2_ + q2_) * a22
+        m22 = (p.m_diag2 + mp * (a11sq + a22 * a22) - p.half2 * a22
                + iw12 * w12 + iw22 * w22)
-        a11c = a11 * c
-        m13 = p.load_moment_r * (a11c + a21 * s)
-        m23 = p.load_moment_r * (a22 * s - a11c)
+        a11c, lmr = a11 * c, p.load_moment_r
+        m13 = lmr * (a11c + a21 * s)
+        m23 = lmr * (a22 * s - a11c)
         # C q̇ = Σ m J_vᵀ(J̇_v q̇) + I J_ωᵀ(J̇_ω q̇); the load adds its centripetal lc·θ̇²(−sin, cos).
         cent = p.load_moment * thd * thd
         hx = mp * bx - cent * s
         hz = mp * bz + cent * c
-        b1 = (a11 * hx + a21 * hz - q1_ * bz + iw11 * g1 + iw21 * g2
+        a11hx = a11 * hx
+        b1 = (a11hx + a21 * hz - q1_ * bz + iw11 * g1 + iw21 * g2
               + p.weight_p * a21 - p.weight1)
-        b2 = (a22 * hz - a11 * hx - q2_ * bz + iw12 * g1 + iw22 * g2
+        b2 = (a22 * hz - a11hx - q2_ * bz + iw12 * g1 + iw22 * g2
               + p.weight_p * a22 - p.weight2)
-        b3 = p.load_moment_r * (c * bx + s * (bz + p.gravity))
+        b3 = lmr * (c * bx + s * (bz + p.gravity))
         return (m11, m12, m13, m22, m23, p.m_wheel, b1, b2, b3, x, z, vx, vz, a11, a12, a21,
                 a22)
 

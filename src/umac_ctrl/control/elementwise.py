@@ -6,8 +6,8 @@ values; the batched controller passes ``ARRAY`` and (runs, n) arrays, where nump
 ``EXACT`` is for arrays that must give bit for bit what ``SCALAR`` gives value by value (replay
 of a whole log at once): numpy's arithmetic, sqrt, copysign and maximum are correctly rounded
 like Python's, but its pow, exp, sin and cos may differ from libm's in the last bit, so
-``EXACT`` calls libm's for each element (and ``libm_exp``, ``libm_sin``, ``libm_cos`` do so for
-the formulas outside ``Ops``). ``abs`` and arithmetic work on both kinds as they are.
+``EXACT`` calls libm's for each element (``umac_ctrl.libm``, which the formulas outside ``Ops``
+use too). ``abs`` and arithmetic work on both kinds as they are.
 """
 
 from __future__ import annotations
@@ -19,39 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from umac_ctrl.libm import libm_pow
+
 
 def sign(x: float) -> float:
     """sign(x) with sign(0) = 0 (and NaN for NaN), as np.sign does for arrays."""
     if x != x:  # NaN must not pass as 0
         return x
     return float((x > 0.0) - (x < 0.0))
-
-
-def _each(fn: Callable, *args: np.ndarray) -> np.ndarray:
-    """fn (a float function) applied to every element of the broadcast arguments."""
-    parts = np.broadcast_arrays(*args)
-    flat = [np.ravel(p).tolist() for p in parts]
-    return np.fromiter(map(fn, *flat), float, len(flat[0])).reshape(parts[0].shape)
-
-
-def libm_pow(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """x ** y element by element with Python's float power (libm's pow)."""
-    return _each(operator.pow, x, y)
-
-
-def libm_exp(x: np.ndarray) -> np.ndarray:
-    """math.exp of every element."""
-    return _each(math.exp, x)
-
-
-def libm_sin(x: np.ndarray) -> np.ndarray:
-    """math.sin of every element."""
-    return _each(math.sin, x)
-
-
-def libm_cos(x: np.ndarray) -> np.ndarray:
-    """math.cos of every element."""
-    return _each(math.cos, x)
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from umac_ctrl.control.elementwise import libm_exp
+from umac_ctrl.libm import libm_exp
 
 
 def default_centres(m: int = 5) -> np.ndarray:
