@@ -136,7 +136,7 @@ class Core:
                     self.events.append(f"&{cs.n} program stopped: {exc}")
                     alive = False
                 if not alive:
-                    self._finish(cs)
+                    self.abort(cs)  # a program past its end stops as an abort does
         servo_tick(st, self.wired, self.dt_ms)
         i5 = int(iv.get(5, 0.0))
         for n in self._plc_order:
@@ -233,12 +233,6 @@ class Core:
                 raise CommandError(11)
         env = ProgramEnv(self, Port(motor=min(cs.axes), cs=cs.n))
         cs.runner = ProgramRunner(buf.compiled, cs, st, env)
-
-    def _finish(self, cs: CoordSystem) -> None:
-        if cs.runner is not None:
-            cs.runner.stop()
-        cs.runner = None
-        cs.held = False
 
     def cs_status(self, n: int) -> str:
         """``&n??``: three words; only the first (hil_sim.memory.cs_status_word) is emulated."""
