@@ -27,7 +27,7 @@ from hil_sim.plc import (
     compile_buffer,
     expression_functions,
 )
-from hil_sim.servo import WiredPlant, commissioned_ivars, kill, servo_tick
+from hil_sim.servo import WiredPlant, commissioned_ivars, kill, servo_tick, step_ahead
 from hil_sim.state import (
     N_CS,
     N_P,
@@ -146,6 +146,11 @@ class Core:
                 except RUNTIME_ERRORS as exc:
                     self.events.append(f"PLC {n} disabled: {exc}")
                     self.enable_plcs([n], False)
+
+    def step_ahead(self, ticks: int) -> None:
+        """Integrate the plant of the next ``ticks`` ticks now, if their inputs are known
+        (``hil_sim.servo.step_ahead``); the ticks then take the results, same bits."""
+        step_ahead(self.state, self.wired, ticks)
 
     # ------------------------------------------------------------------ host commands
     def run_line(self, port: Port, line: str) -> tuple[list[str], int | None]:

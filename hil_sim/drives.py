@@ -31,11 +31,24 @@ class Amplifiers:
         self.codes = float(2 ** (int(plant.drives.dac_bits) - 1) - 1)
         self._codes_per_pct = self.codes / 100.0
         self._force_per_code = (self.output_scale / self.codes).tolist()
+        self._last: tuple[tuple, list[float]] = ((), [])  # the last call: outputs, forces
 
     def forces(self, pct: Sequence[float]) -> list[float]:
         """Joint forces for outputs ``pct``: saturated at ±100 %, quantised to DAC codes
         (rounded half to even, the sign of zero kept). Plain floats: at six values a loop
-        costs less than numpy's calls, and the servo tick runs this 2258 times a second."""
+        costs less than numpy's calls, and the servo tick runs this 2258 times a second.
+        The outputs mostly stay the same from tick to tick (they change when the host sends
+        new ones), so the last call's answer is kept (not for a zero: -0.0 == 0.0, yet the
+        sign of zero is kept)."""
+        key = tuple(pct)
+        last_key, last = self._last
+        if key == last_key and 0.0 not in key:
+            return list(last)
+        out = self._compute(key)
+        self._last = (key, out)
+        return list(out)
+
+    def _compute(self, pct: tuple) -> list[float]:
         k, copysign = self._codes_per_pct, math.copysign
         out = []
         for p, per_code in zip(pct, self._force_per_code, strict=True):

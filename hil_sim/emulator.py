@@ -255,6 +255,22 @@ class Emulator:
             c.deferred = round(IDLE_BATCH_S / c.period) if defer and c.idle else 0
             return c.t0 + (c.done + 1 + c.deferred) * c.period
 
+    def ticks_due_before(self, t: float) -> int:
+        """How many ticks of the real-time clock are due before ``time.monotonic()`` ``t``
+        and not yet run (0 when the clock is not running)."""
+        c = self._clock
+        if c is None:
+            return 0
+        return max(0, math.ceil((t - c.t0) / c.period) - 1 - c.done)
+
+    def step_ahead(self, ticks: int) -> None:
+        """Integrate the plant of the next ``ticks`` servo ticks now, with the outputs as
+        they are (``Core.step_ahead``): a tick then takes the result instead of integrating,
+        the same bits. Only when the work is done changes; hil_sim.servers does it right
+        after a reply, for the ticks due before the next request is expected."""
+        with self.lock:
+            self.core.step_ahead(ticks)
+
     @contextlib.contextmanager
     def _now(self) -> Iterator[None]:
         """The lock, with the servo state brought up to now (a PMAC answers from its present

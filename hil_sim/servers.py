@@ -3,7 +3,9 @@
 That thread also drives a real-time emulator's servo clock (``Emulator.start(thread=False)``):
 it waits in ``select`` until a request arrives or the next servo tick is due, brings the servo
 up to the present before it reads any request, and runs each tick at its deadline — so no
-request waits for another thread, and no thread waits for the GIL.
+request waits for another thread, and no thread waits for the GIL. While a host sends a
+regular cycle (hil_sim.rhythm) it also integrates the plant ahead after each reply and polls
+instead of sleeping when the next request is due.
 
 - TCP (port 1025 by default): a stream of Ethernet requests; several requests may share a
   read, and one may be split across reads. Each connection is its own session.
@@ -42,10 +44,13 @@ from typing import Any
 from hil_sim.emulator import Emulator
 from hil_sim.ethernet import ERR_FRAMING, EthernetSession, FramingError, request_size
 from hil_sim.faults import FaultConfig, FaultConfigError, FaultInjector
+from hil_sim.rhythm import POLL_LEAD_S, RequestRhythm
 
 MAX_UDP_PEERS = 64
 MAX_CONTROL_LINE = 65536
 IDLE_POLL_S = 0.02  # how often program output (SEND) is pushed to the serial port
+AHEAD_COST_SMOOTHING = 0.2
+_HOST_REQUESTS = frozenset({"udp", "tcp", "pty"})  # the endpoints a host cycle talks through
 
 
 def parse_endpoint(text: str) -> tuple[str, int]:
@@ -103,6 +108,8 @@ class EmulatorServer:
         self._udp_peers: dict[Any, tuple[EthernetSession, dict[str, Any]]] = {}
         self._pending: list[tuple[float, int, Any]] = []  # (due, seq, send callable)
         self._seq = itertools.count()
+        self._rhythm = RequestRhythm()
+        self._ahead_cost = 100e-6  # s per tick of step_ahead, smoothed (a first guess)
         self._thread: threading.Thread | None = None
         self._stopping = False
         self._clocked = False  # this server's thread drives the emulator's servo clock
@@ -205,22 +212,63 @@ class EmulatorServer:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
-        sync = self.emulator.sync
+        sync, rhythm = self.emulator.sync, self._rhythm
         while not self._stopping:
             wake = min(sync(defer=True), time.monotonic() + IDLE_POLL_S)
             if self._pending:
                 wake = min(wake, self._pending[0][0])
             # Every request then runs the ticks due at its arrival first (Emulator._now).
-            for key, _mask in self._sel.select(max(0.0, wake - time.monotonic())):
+            served = False
+            for key, _mask in self._wait(wake):
                 kind, conn = key.data
                 if kind == "wake":
                     return
+                if kind in _HOST_REQUESTS:
+                    rhythm.arrived(time.monotonic())
+                    served = True
                 getattr(self, f"_on_{kind}")(key.fileobj, conn)
+            if served:
+                self._step_ahead()
             now = time.monotonic()
             while self._pending and self._pending[0][0] <= now:
                 _due, _seq, send = heapq.heappop(self._pending)
                 send()
             self._flush_unsolicited()
+
+    def _step_ahead(self) -> None:
+        """The outputs just received hold until the host's next request: integrate the plant
+        of the ticks due before it now, while the host computes, as many as there is time
+        for before polling starts (at the measured cost per tick)."""
+        now = time.monotonic()
+        due = self._rhythm.expected(now)
+        if due is None:
+            return
+        ticks = min(self.emulator.ticks_due_before(due),
+                    int((due - POLL_LEAD_S - now) / self._ahead_cost))
+        if ticks > 0:
+            self.emulator.step_ahead(ticks)
+            spent = (time.monotonic() - now) / ticks
+            self._ahead_cost += AHEAD_COST_SMOOTHING * (spent - self._ahead_cost)
+
+    def _wait(self, wake: float) -> list:
+        """The ready endpoints, waiting at most until ``wake``: asleep in ``select``, but
+        polling through the window in which the host's next request is due
+        (hil_sim.rhythm), so that it is read the moment it arrives."""
+        select = self._sel.select
+        now = time.monotonic()
+        window = self._rhythm.poll_window(now)
+        if window is None or wake <= window[0]:
+            return select(max(0.0, wake - now))
+        start, end = window
+        if now < start:
+            ready = select(start - now)
+            if ready:
+                return ready
+        end = min(end, wake)
+        while True:
+            ready = select(0.0)
+            if ready or time.monotonic() >= end:
+                return ready
 
     def _schedule(self, delay: float, send: Any) -> None:
         if delay <= 0.0:

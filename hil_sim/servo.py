@@ -137,6 +137,8 @@ class WiredPlant:
         n = len(self.motors)
         self.brake_at: list[float | None] = [float(x) for x in self.sim.x[:n]]
         self.encoders.sample(self.sim.x[:n])
+        # Plant steps integrated ahead of their tick (step_ahead): inputs → results.
+        self._ahead: dict[tuple, tuple] = {}
 
     def inertia(self) -> list[float]:
         """The nominal model's diagonal inertia of every joint at the present pose."""
@@ -158,13 +160,64 @@ class WiredPlant:
             self._integrate(outputs_pct)
 
     def _integrate(self, outputs_pct: Sequence[float]) -> None:
+        u = self._inputs(outputs_pct)
+        done = self._ahead.pop(self._step_key(u), None) if self._ahead else None
+        if done is None:
+            self.sim.step(self.h, u)
+        else:
+            self._restore(done)
+        self._apply_brakes()
+        self.encoders.sample(self.sim.x[: len(self.motors)])
+
+    def step_ahead(self, outputs_pct: Sequence[float], ticks: int) -> None:
+        """Integrate the next ``ticks`` plant steps now, as if ``outputs_pct`` stayed held and
+        the brakes stayed as they are, and keep the results for the ticks to take.
+
+        Nothing a host can see changes: the plant's state is put back, and a tick takes a
+        result only if its inputs (time, state, joint forces, bath entry) are exactly those
+        it was computed from, so a tick gives the same bits with or without this. What it
+        buys is when the work is done: a real-time emulator integrates right after a reply,
+        and the ticks due before the next request are then cheap (hil_sim.servers).
+        """
+        if None not in self.brake_at or ticks <= 0:
+            return  # every brake on: the tick does not integrate (_hold)
+        start = self._state()
+        ahead: dict[tuple, tuple] = {}
+        try:
+            u = self._inputs(outputs_pct)
+            for _ in range(ticks):
+                key = self._step_key(u)
+                self.sim.step(self.h, u)
+                ahead[key] = self._state()
+                self._apply_brakes()
+        except Exception:  # the tick itself meets the failure and counts it
+            ahead = {}
+        finally:
+            self._restore(start)
+        self._ahead = ahead
+
+    def _inputs(self, outputs_pct: Sequence[float]) -> list[float]:
         tau = self.amps.forces(outputs_pct)
-        self.sim.step(self.h, [t + f for t, f in zip(tau, self.external, strict=True)])
+        return [t + f for t, f in zip(tau, self.external, strict=True)]
+
+    def _step_key(self, u: list[float]) -> tuple:
+        sim = self.sim
+        return (sim.t, *sim.x, *u, *self.plant.t_in)
+
+    def _state(self) -> tuple:
+        sim = self.sim
+        return (sim.t, list(sim.x), list(self.plant.t_in))
+
+    def _restore(self, state: tuple) -> None:
+        t, x, t_in = state
+        self.sim.t, self.sim.x = t, list(x)
+        self.plant.t_in[:] = t_in
+
+    def _apply_brakes(self) -> None:
         x, n = self.sim.x, len(self.motors)
         for i, held in enumerate(self.brake_at):
             if held is not None:
                 x[i], x[n + i] = held, 0.0
-        self.encoders.sample(x[:n])
 
     def _hold(self) -> None:
         """A tick with every brake engaged: the integration's result would be discarded, so
@@ -186,6 +239,23 @@ class WiredPlant:
             self.brake_at[joint] += float(delta)
 
 
+def held_output(m: Motor) -> float | None:
+    """Motor ``m``'s output for the next tick when the tick does not compute it: 0 % killed,
+    its #nO value (limited to ±100 %) in open loop; None in closed loop (the PID's)."""
+    if m.mode is _OPEN:
+        return max(-100.0, min(100.0, m.open_loop_pct))
+    return None if m.mode is _CLOSED else 0.0
+
+
+def step_ahead(state: ControllerState, wired: WiredPlant, ticks: int) -> None:
+    """Integrate the plant for the next ``ticks`` servo ticks ahead of time
+    (``WiredPlant.step_ahead``), when no wired motor is in closed loop: then their outputs
+    stay what they are until a host or a program changes them."""
+    outputs = [held_output(state.motors[n]) for n in wired.motors]
+    if None not in outputs:
+        wired.step_ahead(outputs, ticks)  # type: ignore[arg-type]
+
+
 def servo_tick(state: ControllerState, wired: WiredPlant, dt_ms: float) -> None:
     """Jogs, outputs, one plant step and the encoder read-back for every motor."""
     iv = state.ivars
@@ -202,10 +272,8 @@ def servo_tick(state: ControllerState, wired: WiredPlant, dt_ms: float) -> None:
             if fatal and abs(m.following_error) * 16.0 > fatal:
                 m.fatal_fe = True
                 kill(m)
-        elif mode is _OPEN:
-            m.output_pct = max(-100.0, min(100.0, m.open_loop_pct))
         else:
-            m.output_pct = 0.0
+            m.output_pct = held_output(m)
     outputs = []
     for k, n in enumerate(wired_set):
         m = motors[n]

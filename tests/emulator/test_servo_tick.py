@@ -65,11 +65,26 @@ def wired(cfg):
     return Emulator(cfg.machine, cfg.plant, realtime=False).core.wired
 
 
-@given(st.lists(_PCT, min_size=6, max_size=6))
-def test_forces_are_the_amplifiers_own(wired, pct):
-    got = wired.amps.forces(pct)
-    want = wired.amps.tau_from_percent(pct).tolist()
-    assert got == want and np.signbit(got).tolist() == np.signbit(want).tolist()
+def _numpy_forces(amps, pct) -> list[float]:
+    """The amplifier model written with numpy: limit, quantise (half to even), scale."""
+    codes = np.round(np.clip(np.array(pct, dtype=float), -100.0, 100.0) * (amps.codes / 100.0))
+    return (codes * (amps.output_scale / amps.codes)).tolist()
+
+
+@given(st.lists(_PCT, min_size=6, max_size=6), st.lists(_PCT, min_size=6, max_size=6))
+def test_forces_are_the_amplifier_model(wired, pct, other):
+    want, want_other = _numpy_forces(wired.amps, pct), _numpy_forces(wired.amps, other)
+    # Fresh, again (the kept last answer), after other outputs, again: the model bit for bit.
+    answers = [wired.amps.forces(pct), wired.amps.forces(pct), wired.amps.forces(other),
+               wired.amps.forces(pct), wired.amps.forces(pct)]
+    for got, model in zip(answers, [want, want, want_other, want, want], strict=True):
+        assert got == model and np.signbit(got).tolist() == np.signbit(model).tolist()
+
+
+def test_a_kept_answer_is_not_shared(wired):
+    first = wired.amps.forces([1.0] * 6)
+    first[0] = 123.0  # a caller changing its list cannot change the next answer
+    assert wired.amps.forces([1.0] * 6)[0] != 123.0
 
 
 def test_forces_refuse_what_the_amplifiers_refuse(wired):
@@ -79,3 +94,10 @@ def test_forces_refuse_what_the_amplifiers_refuse(wired):
         with pytest.raises(ValueError, match="non-finite"):
             wired.amps.forces([0.0] * 5 + [bad])
 
+
+
+def test_the_kept_answer_keeps_the_sign_of_zero(wired):
+    # -0.0 == 0.0, so a kept answer for +0.0 would be taken for -0.0 if compared by value.
+    plus, minus = [0.0] * 5 + [1.0], [-0.0] * 5 + [1.0]
+    assert not any(np.signbit(wired.amps.forces(plus)))
+    assert np.signbit(wired.amps.forces(minus)).tolist() == [True] * 5 + [False]
