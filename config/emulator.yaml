@@ -110,6 +110,7 @@ loop:                        # required
     mlockall: false     # lock memory to avoid page faults; default false
     gc_freeze: true     # gc.freeze() + gc.disable() after start-up; default true
     timer_slack_ns: 1   # ns, >= 1: PR_SET_TIMERSLACK for the loop thread; null = leave as is; default 1
+    slice_us: 100       # us, 100..100000: the loop thread's EEVDF time slice (Linux >= 6.12, no privileges needed); null = leave as is; default 100
 
 transport:                   # required
   # url (required): tcp://host:port | udp://host:port | serial:///dev/ttyX?baud=38400 (baud: one

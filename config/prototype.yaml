@@ -92,6 +92,7 @@ loop:                        # required
     mlockall: true           # lock memory so the loop never page-faults; default false
     gc_freeze: true          # gc.freeze() + gc.disable() after start-up; default true
     timer_slack_ns: 1        # ns, PR_SET_TIMERSLACK of the loop thread, >= 1; null = leave as is; default 1
+    slice_us: 100            # us, the loop thread's EEVDF time slice, 100..100000 (Linux >= 6.12, no privileges needed); null = leave as is; default 100
 
 transport:                   # required
   # url (required): tcp://host:port | udp://host:port | serial:///dev/ttyX?baud=N (baud one of

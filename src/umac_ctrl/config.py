@@ -283,6 +283,8 @@ class RealtimeConfig:
     mlockall: bool = key(flag, default=False)
     gc_freeze: bool = key(flag, default=True)
     timer_slack_ns: int | None = key(optional(integer(1)), default=1)
+    slice_us: int | None = key(optional(integer(100, 100000, why="the kernel's bounds")),
+                               default=100)
 
 
 @dataclass(frozen=True)

@@ -224,5 +224,16 @@ def test_sched_fifo_probe_leaves_the_process_as_it_was():
 def test_every_probe_gives_one_line():
     found = obstacles.find_obstacles(RealtimeOptions())
     assert [f.name for f in found][1:] == ["memory locking", "CPU frequency", "cores",
-                                            "timer slack", "swap", "kernel"]
+                                            "timer slack", "time slice", "swap", "kernel"]
     assert all(f.text and "\n" not in f.text for f in found)
+
+
+def test_time_slice_finding():
+    asked, left = RealtimeOptions(slice_us=100), RealtimeOptions(slice_us=None)
+    assert obstacles.time_slice(asked, lambda: 1_400_000) == obstacles.Finding(
+        "time slice", True, "1400 us now; the loop sets 100 us")
+    f = obstacles.time_slice(left, lambda: 1_400_000)
+    assert not f.ok and "1400 us, left as is" in f.text and "slice_us: 100" in f.text
+    for old_kernel in (lambda: 0, lambda: (_ for _ in ()).throw(OSError("ENOSYS"))):
+        f = obstacles.time_slice(left, old_kernel)
+        assert f.ok and "Linux >= 6.12" in f.text

@@ -7,14 +7,13 @@ the end, and the log's integrity (complete, every executed cycle present, no dro
 reported: the CPU time the hypervisor took from this machine during the run ("steal" in
 /proc/stat), because on a virtual machine that, not the service, stalls both processes.
 
-The watchdog timeout is raised from 50 to SOAK_WATCHDOG_MS (250 by default), the echo lag
-allowed from 100 cycles to as many as the watchdog's timeout spans, and the wheels' following
-error limit from 0.2 to SOAK_WHEEL_LIMIT (0.6 rad): this test's VM
-stalls both the loop and the emulator for up to ~100 ms a few times in ten minutes (measured:
-11.7 ms of "compute" in a 1-ms cycle, and replies 10–23 ms late, in FIFO processes), which trips
-a 50-ms watchdog by design and ends the run within minutes. The soak measures the service
-over half an hour; the 50-ms path (motors killed, abort, log complete) is what the host-loss
-and fault-matrix tests assert.
+It runs with the product's own limits: the 50-ms watchdog, the default echo lag and the
+wheels' 0.2-rad following-error limit. On a VM that stalls both processes for tens of
+milliseconds now and then (the Xeon VM of 2026-12-14 did, every few minutes:
+docs/benchmarks.md#soak) those limits end the run, safely and by design;
+SOAK_WATCHDOG_MS=N (the echo lag follows it) and SOAK_WHEEL_LIMIT=rad relax them there. The
+50-ms path itself (motors killed, abort, log complete) is what the host-loss and fault-matrix
+tests assert.
 """
 
 from __future__ import annotations
@@ -39,8 +38,9 @@ CSV_HZ = 200.0  # the trajectory is a spline through these samples
 WARMUP_S = 10.0
 MAX_MISSED = 0.005  # the loop target (≤ 0.5 % missed at 1 kHz)
 MAX_RSS_GROWTH_MB = 20.0
-WATCHDOG_MS = int(os.environ.get("SOAK_WATCHDOG_MS", "250"))
-WHEEL_LIMIT = float(os.environ.get("SOAK_WHEEL_LIMIT", "0.6"))  # rad; the config's is 0.2
+# Relaxed limits for a VM that stalls (module docstring); unset, the product's own.
+WATCHDOG_MS = int(os.environ["SOAK_WATCHDOG_MS"]) if "SOAK_WATCHDOG_MS" in os.environ else None
+WHEEL_LIMIT = float(os.environ["SOAK_WHEEL_LIMIT"]) if "SOAK_WHEEL_LIMIT" in os.environ else None
 
 
 def back_and_forth_csv(path: Path, seconds: float) -> None:
@@ -55,6 +55,12 @@ def back_and_forth_csv(path: Path, seconds: float) -> None:
                header="t," + ",".join(f"q{i}" for i in range(q.shape[1])))
 
 
+def _replace_once(text: str, old: str, new: str) -> str:
+    if old not in text:
+        raise AssertionError(f"the emulator config no longer holds {old!r}")
+    return text.replace(old, new, 1)
+
+
 def soak_config(tmp_path: Path, seconds: float) -> Path:
     csv = tmp_path / "soak.csv"
     back_and_forth_csv(csv, seconds)
@@ -63,13 +69,16 @@ def soak_config(tmp_path: Path, seconds: float) -> Path:
     text = text.replace("csv_path: null", f"csv_path: {csv}", 1)
     # As on the prototype PC: SCHED_FIFO where permitted (the run lists it as refused if not).
     text = text.replace("sched_fifo: false", "sched_fifo: true", 1)
-    text = text.replace("watchdog_timeout_ms: 50 ", f"watchdog_timeout_ms: {WATCHDOG_MS} ", 1)
-    text = text.replace("heartbeat_echo_max_lag: 100 ", f"heartbeat_echo_max_lag: {WATCHDOG_MS} ",
-                        1)
-    # A frozen emulator freezes its plant while the reference runs on: at the wheels' 2.3 rad/s
-    # a 100-ms stall alone is 0.23 rad of following error.
-    text = text.replace("following_error_limit: [0.02, 0.02, 0.2]",
-                        f"following_error_limit: [0.02, 0.02, {WHEEL_LIMIT}]", 1)
+    if WATCHDOG_MS is not None:
+        text = _replace_once(text, "watchdog_timeout_ms: 50 ",
+                             f"watchdog_timeout_ms: {WATCHDOG_MS} ")
+        text = _replace_once(text, "heartbeat_echo_max_lag: 100 ",
+                             f"heartbeat_echo_max_lag: {WATCHDOG_MS} ")
+    if WHEEL_LIMIT is not None:
+        # A frozen emulator freezes its plant while the reference runs on: at the wheels'
+        # 2.3 rad/s a 100-ms stall alone is 0.23 rad of following error.
+        text = _replace_once(text, "following_error_limit: [0.02, 0.02, 0.2]",
+                             f"following_error_limit: [0.02, 0.02, {WHEEL_LIMIT}]")
     path = tmp_path / "soak.yaml"
     path.write_text(text)
     return path
@@ -118,7 +127,9 @@ def test_soak(tmp_path):
     missed = loop["missed"] / served
     growth = samples[-1][1] - samples[0][1]
     per_second = np.diff(steals)
-    print(f"\nsoak {SECONDS:g} s (watchdog {WATCHDOG_MS} ms): {result['stop_reason']}; "
+    limits = "product limits" if WATCHDOG_MS is WHEEL_LIMIT is None else (
+        f"relaxed: watchdog {WATCHDOG_MS} ms, wheel limit {WHEEL_LIMIT} rad")
+    print(f"\nsoak {SECONDS:g} s ({limits}): {result['stop_reason']}; "
           f"{loop['cycles']} cycles, missed {loop['missed']} ({100 * missed:.3f} %), lateness "
           f"p99 {loop['lateness_us']['p99']:.0f} us max {loop['lateness_us']['max']:.0f} us, "
           f"comm failures {loop['comm_failures']}; RSS {samples[0][1]:.1f} MB after warm-up "

@@ -14,6 +14,8 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from umac_ctrl.runtime.timeslice import MAX_SLICE_NS, MIN_SLICE_NS, set_slice_ns
+
 log = logging.getLogger(__name__)
 
 _MCL_CURRENT = 1
@@ -32,6 +34,7 @@ class RealtimeOptions:
     mlockall: bool = False
     gc_freeze: bool = True
     timer_slack_ns: int | None = None
+    slice_us: int | None = None
 
     @classmethod
     def from_config(cls, realtime) -> RealtimeOptions:
@@ -45,6 +48,7 @@ class RealtimeOptions:
             timer_slack_ns=(
                 None if realtime.timer_slack_ns is None else int(realtime.timer_slack_ns)
             ),
+            slice_us=None if realtime.slice_us is None else int(realtime.slice_us),
         )
 
 
@@ -127,6 +131,18 @@ def _timer_slack(setup: RealtimeSetup, slack_ns: int) -> None:
     setup._undo.append(lambda: libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(old), 0, 0, 0))
 
 
+def _time_slice(setup: RealtimeSetup, slice_us: int) -> None:
+    what = f"time slice {slice_us} us"
+    try:
+        old = set_slice_ns(slice_us * 1000)
+    except (OSError, ValueError) as exc:
+        setup._refuse(what, exc)
+        return
+    setup.applied.append(what)
+    if MIN_SLICE_NS <= old <= MAX_SLICE_NS:
+        setup._undo.append(lambda: set_slice_ns(old))
+
+
 def _gc_freeze(setup: RealtimeSetup) -> None:
     was_enabled = gc.isenabled()
     # Collect once so that start-up garbage is not frozen, then move the survivors out of the
@@ -149,6 +165,8 @@ def apply_realtime(options: RealtimeOptions) -> RealtimeSetup:
     setup = RealtimeSetup()
     if options.timer_slack_ns is not None:
         _timer_slack(setup, options.timer_slack_ns)
+    if options.slice_us is not None:
+        _time_slice(setup, options.slice_us)
     if options.cpu is not None:
         _affinity(setup, options.cpu)
     if options.mlockall:

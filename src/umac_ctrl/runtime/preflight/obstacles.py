@@ -10,10 +10,12 @@ import os
 import platform
 import resource
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from umac_ctrl.runtime.realtime import RealtimeOptions
+from umac_ctrl.runtime.timeslice import slice_ns
 
 UNIT = "config/umac-ctrl.service"
 CAP_IPC_LOCK = 14
@@ -154,6 +156,23 @@ def timer_slack(opts: RealtimeOptions, proc: Path = Path("/proc")) -> Finding:
     return Finding("timer slack", True, f"{now} ns now; the loop sets {opts.timer_slack_ns} ns")
 
 
+def time_slice(opts: RealtimeOptions, current: Callable[[], int] = slice_ns) -> Finding:
+    """The EEVDF slice: with the default one a woken loop may wait that long for another
+    process on its core (umac_ctrl.runtime.timeslice)."""
+    try:
+        now = current()
+    except OSError:
+        now = 0
+    if now <= 0:
+        return Finding("time slice", True, "this kernel keeps no slice per thread (Linux >= "
+                                           "6.12 does): nothing to set")
+    if opts.slice_us is None:
+        return Finding("time slice", False, f"{now // 1000} us, left as is: a woken loop may "
+                                            "wait that long for another process on its core; "
+                                            "set loop.realtime.slice_us: 100")
+    return Finding("time slice", True, f"{now // 1000} us now; the loop sets {opts.slice_us} us")
+
+
 def swap(opts: RealtimeOptions, proc: Path = Path("/proc")) -> Finding:
     try:
         devices = (proc / "swaps").read_text().splitlines()[1:]
@@ -187,4 +206,4 @@ def kernel(sys_root: Path = Path("/sys")) -> Finding:
 def find_obstacles(opts: RealtimeOptions) -> list[Finding]:
     """Every probe of this module, in the order printed."""
     return [sched_fifo(opts), memlock(opts), governor(), cores(opts), timer_slack(opts),
-            swap(opts), kernel()]
+            time_slice(opts), swap(opts), kernel()]
