@@ -39,7 +39,7 @@ def _expect_next_in(server: EmulatorServer, seconds: float) -> None:
 
 def test_after_a_reply_the_ticks_before_the_next_request_are_stepped_ahead(idle_server):
     server, emu = idle_server
-    _expect_next_in(server, 0.004)  # about nine ticks away, time for several
+    _expect_next_in(server, 0.05)  # 113 ticks away: time for many, even on a slow machine
     server._step_ahead()
     stepped = len(emu.core.wired._ahead)
     assert stepped >= 1

@@ -118,10 +118,11 @@ def test_ticks_due_before_counts_the_clock_s_deadlines(cfg):
         c = emu._clock
         assert c is not None
         period, done = c.period, c.done
-        at = c.t0 + (done + 3) * period  # the deadline of the third tick not yet run
-        assert emu.ticks_due_before(at) == 2
-        assert emu.ticks_due_before(at + 1e-9) == 3
-        assert emu.ticks_due_before(c.t0) == 0
+        # Half-way between deadlines (at a deadline itself, rounding decides either way):
+        # before t0 + (done + 2.5) periods fall the deadlines of ticks done+1 and done+2.
+        assert emu.ticks_due_before(c.t0 + (done + 2.5) * period) == 2
+        assert emu.ticks_due_before(c.t0 + (done + 3.5) * period) == 3
+        assert emu.ticks_due_before(c.t0 + (done + 0.5) * period) == 0
     finally:
         emu.stop()
 
