@@ -7,13 +7,13 @@ warning is logged, and the loop runs anyway (slower to wake, that is all).
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import gc
 import logging
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from umac_ctrl.runtime.libc import libc as _libc
 from umac_ctrl.runtime.timeslice import MAX_SLICE_NS, MIN_SLICE_NS, set_slice_ns
 
 log = logging.getLogger(__name__)
@@ -75,10 +75,6 @@ class RealtimeSetup:
     def _refuse(self, what: str, why: object) -> None:
         self.refused.append(f"{what}: {why}")
         log.warning("real-time: %s refused (%s); running without it", what, why)
-
-
-def _libc() -> ctypes.CDLL:
-    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
 
 def _sched_fifo(setup: RealtimeSetup, priority: int) -> None:

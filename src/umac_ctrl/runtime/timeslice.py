@@ -14,6 +14,8 @@ from __future__ import annotations
 import ctypes
 import os
 
+from umac_ctrl.runtime.libc import libc as _libc
+
 _SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}  # (setattr, getattr)
 MIN_SLICE_NS = 100_000  # the kernel's bounds for a custom slice
 MAX_SLICE_NS = 100_000_000
@@ -39,10 +41,6 @@ def _syscalls() -> tuple[int, int]:
     if machine not in _SYSCALLS:
         raise OSError(f"sched_setattr: no syscall number known for {machine}")
     return _SYSCALLS[machine]
-
-
-def _libc() -> ctypes.CDLL:
-    return ctypes.CDLL(None, use_errno=True)
 
 
 def _get(libc: ctypes.CDLL) -> _SchedAttr:
