@@ -94,8 +94,13 @@ class EmulatorServer:
         control: tuple[str, int] | None = ("127.0.0.1", 0),
         faults: FaultConfig | None = None,
         seed: int = 0,
+        beside_host: bool = False,
     ) -> None:
         self.emulator = emulator
+        # On the host's CPU (``umac-ctrl emulator --cpu``) the two take turns, and neither
+        # polling nor integrating ahead has a CPU to itself: both would only hold the one the
+        # host needs (docs/EMULATOR.md, Clocks).
+        self.beside_host = beside_host
         self.faults = faults or FaultConfig()
         self.injector = FaultInjector(self.faults, random.Random(seed))
         # select(2) has a microsecond timeout; epoll and poll round it up to a millisecond,
@@ -227,7 +232,7 @@ class EmulatorServer:
                     rhythm.arrived(time.monotonic())
                     served = True
                 getattr(self, f"_on_{kind}")(key.fileobj, conn)
-            if served:
+            if served and not self.beside_host:
                 self._step_ahead()
             now = time.monotonic()
             while self._pending and self._pending[0][0] <= now:
@@ -256,7 +261,7 @@ class EmulatorServer:
         (hil_sim.rhythm), so that it is read the moment it arrives."""
         select = self._sel.select
         now = time.monotonic()
-        window = self._rhythm.poll_window(now)
+        window = None if self.beside_host else self._rhythm.poll_window(now)
         if window is None or wake <= window[0]:
             return select(max(0.0, wake - now))
         start, end = window

@@ -463,9 +463,10 @@ def exchange_vs_bare(kind: str) -> Callable[[bool, Calibration | None], Measurem
 
 
 def _emulator_process(cfg: Config, *, tcp: bool = False, udp: bool = False):
+    from umac_ctrl.runtime.affinity import resolve_cpu
     from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
 
-    proc = EmulatorProcess(cfg.source, tcp=tcp, udp=udp)
+    proc = EmulatorProcess(cfg.source, tcp=tcp, udp=udp, cpu=resolve_cpu(cfg.loop.realtime.cpu))
     try:
         proc.start()
     except EmulatorStartError as exc:

@@ -36,6 +36,7 @@ from umac_ctrl.logs.live_address import EXPECTED as LIVE_EXPECTED
 from umac_ctrl.logs.live_address import LiveAddress, parse_live
 from umac_ctrl.pmac.errors import TransportUrlError
 from umac_ctrl.pmac.urls import URL_FORMS, Endpoint, parse_url
+from umac_ctrl.runtime.affinity import AUTO
 from umac_ctrl.validation import (
     BAD,
     Checker,
@@ -43,6 +44,7 @@ from umac_ctrl.validation import (
     Invalid,
     Reported,
     choice,
+    either,
     fail,
     flag,
     identifier,
@@ -279,7 +281,10 @@ class RealtimeConfig:
 
     sched_fifo: bool = key(flag, default=False)
     priority: int = key(integer(1, 99, why="SCHED_FIFO priority"), default=80)
-    cpu: int | None = key(optional(integer(0, 1023)), default=None)
+    # The loop's CPU; the log writer is kept off it, a dry-run's emulator put on it.
+    cpu: int | str | None = key(optional(either(
+        choice(AUTO), integer(0, 1023), expected=f"{AUTO}, null or an integer in 0..1023")),
+        default=AUTO)
     mlockall: bool = key(flag, default=False)
     gc_freeze: bool = key(flag, default=True)
     timer_slack_ns: int | None = key(optional(integer(1)), default=1)

@@ -239,6 +239,25 @@ def text(value: Any, path: str, ctx: Context) -> str:
 text.expected = "a non-empty string of printable characters"
 
 
+def either(first: Checker, second: Checker, *, expected: str = "") -> Checker:
+    """Whatever ``first`` accepts, else whatever ``second`` accepts; ``expected`` words the
+    error when neither does (default: both expectations joined by "or")."""
+    expected = expected or f"{expectation(first)} or {expectation(second)}"
+
+    def check(value: Any, path: str, ctx: Context) -> Any:
+        try:
+            return first(value, path, ctx)
+        except Invalid:
+            pass
+        try:
+            return second(value, path, ctx)
+        except Invalid:
+            raise Invalid(f"expected {expected}, got {show(value)}") from None
+
+    check.expected = expected
+    return check
+
+
 def optional(inner: Checker) -> Checker:
     """``null`` (kept as None) or whatever ``inner`` accepts."""
 

@@ -159,6 +159,8 @@ def test_override_returns_a_validated_copy():
 def test_override_can_add_an_omitted_key_and_section():
     cfg = load_config(PROTOTYPE)
     assert override(cfg, "loop.realtime.cpu", 1).loop.realtime.cpu == 1
+    assert cfg.loop.realtime.cpu == "auto"
+    assert override(cfg, "loop.realtime.cpu", None).loop.realtime.cpu is None
     with pytest.raises(ConfigError) as info:
         override(cfg, "plant.seed", 3)
     assert info.value.problems[0].startswith(f"{PROTOTYPE}: plant.uncertainty_scale: missing")
@@ -177,6 +179,10 @@ def test_override_can_add_an_omitted_key_and_section():
         ("loop..rate", 1, "expected a key path like plant.uncertainty_scale or "
          "machine.joints[2].motor, got 'loop..rate'"),
         ("loop.rate_hz", object(), "loop.rate_hz: expected a YAML value, got object"),
+        ("loop.realtime.cpu", "atuo", "loop.realtime.cpu: expected auto, null or an integer in "
+         "0..1023, got 'atuo'"),
+        ("loop.realtime.cpu", -1, "loop.realtime.cpu: expected auto, null or an integer in "
+         "0..1023, got -1"),
     ],
 )
 def test_bad_override_is_one_config_error_line(dotted, value, line):

@@ -73,7 +73,8 @@ def test_faults_from_the_command_line(tmp_path):
 @pytest.mark.parametrize(
     "args",
     [["--tcp", "nohost"], ["--udp", "127.0.0.1:99999"], ["--drop", "2"],
-     ["--config", "/nonexistent.yaml"], ["--ready-file", "/nonexistent/dir/r.json"]],
+     ["--config", "/nonexistent.yaml"], ["--ready-file", "/nonexistent/dir/r.json"],
+     ["--udp", "127.0.0.1:0", "--cpu", "4096"]],
 )  # fmt: skip
 def test_bad_usage_is_one_line_and_exit_2(args):
     proc = subprocess.run(
@@ -94,3 +95,17 @@ def test_port_in_use_is_a_usage_error():
             capture_output=True, timeout=60,
         )  # fmt: skip
     assert proc.returncode == 2 and b"cannot open endpoint" in proc.stderr
+
+
+def test_on_one_cpu_every_thread_runs_there_and_it_serves(tmp_path):
+    cpu = max(os.sched_getaffinity(0))
+    proc, ends = start(tmp_path, "--udp", "127.0.0.1:0", "--cpu", str(cpu))
+    try:
+        for tid in os.listdir(f"/proc/{proc.pid}/task"):
+            assert os.sched_getaffinity(int(tid)) == {cpu}
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as u:
+            u.settimeout(5)
+            u.sendto(getresponse("VER"), address(ends["udp"]))
+            assert u.recv(64) == b"1.947  \r\x06"
+    finally:
+        assert stop(proc)[0] == 0

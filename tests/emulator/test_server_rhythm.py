@@ -66,3 +66,34 @@ def test_in_the_window_a_request_is_read_at_once_and_none_ends_at_the_wake(idle_
         # Nothing more comes: polling gives up at the window's tail (or the wake), empty.
         assert server._wait(time.monotonic() + 0.002) == []
         assert server._rhythm.expected(time.monotonic() + POLL_TAIL_S) is None
+
+
+class _CountingSelect:
+    """Wraps a selector's ``select`` to record the timeouts it is called with."""
+
+    def __init__(self, select):
+        self.select, self.timeouts = select, []
+
+    def __call__(self, timeout=None):
+        self.timeouts.append(timeout)
+        return self.select(timeout)
+
+
+def _wait_calls(server: EmulatorServer) -> list:
+    counting = _CountingSelect(server._sel.select)
+    server._sel.select = counting
+    _expect_next_in(server, 0.0005)  # the window opens now and lasts about a millisecond
+    assert server._wait(time.monotonic() + 0.003) == []
+    return counting.timeouts
+
+
+def test_a_server_with_a_cpu_of_its_own_polls_through_the_window(idle_server):
+    server, _emu = idle_server
+    assert 0.0 in _wait_calls(server)
+
+
+def test_beside_its_host_it_sleeps_through_the_window_in_one_select(idle_server):
+    server, _emu = idle_server
+    server.beside_host = True
+    timeouts = _wait_calls(server)
+    assert len(timeouts) == 1 and timeouts[0] > 0.002

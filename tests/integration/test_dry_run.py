@@ -56,6 +56,10 @@ def test_dry_run_over_ethernet(tmp_path, smoke_config, transport):
     assert res["controller"] == "iftstsmc"
     assert res["log"] == str(log)
     _check_completed(res, log, 2000, smoke_config)
+    if len(os.sched_getaffinity(0)) >= 2:  # loop.realtime.cpu: auto
+        cpu = max(os.sched_getaffinity(0))
+        applied = res["realtime"]["applied"]
+        assert f"CPU affinity {cpu}" in applied and f"log writer kept off CPU {cpu}" in applied
 
 
 @pytest.mark.realtime
@@ -161,6 +165,7 @@ def test_a_signal_stops_the_run_and_closes_the_log(tmp_path, smoke_config):
         (["--duration", "-1"], "--duration"),
         (["--config", "umac.yaml"], "transport.target is 'umac'"),
         (["--emulator-arg=--udp=127.0.0.1:9"], "--emulator-arg: --udp is set by dry-run"),
+        (["--emulator-arg=--cpu=0"], "--emulator-arg: --cpu is set by dry-run"),
     ],
 )
 def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, words):

@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 from umac_ctrl.logs import LogError, RunLogger
 from umac_ctrl.logs.reader import read_log
 from umac_ctrl.logs.schemas import CYCLE_CHANNELS
+from umac_ctrl.runtime.affinity import pin_process
 
 
 def _start(path, **kwargs):
@@ -192,5 +193,29 @@ def test_the_writer_yields_the_cpu_to_the_loop(tmp_path):
         stat = Path(f"/proc/{logger.writer_pid}/stat").read_text()
         nice = int(stat.rsplit(")", 1)[1].split()[16])
         assert nice == min(19, os.nice(0) + WRITER_NICE)
+    finally:
+        logger.close("test over")
+
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs")
+def test_the_writer_is_kept_off_the_loops_cpu(tmp_path):
+    logger = _start(tmp_path / "apart.mcap")
+    try:
+        loop_cpu = max(os.sched_getaffinity(0))
+        logger.keep_off_cpu(loop_cpu)
+        for tid in os.listdir(f"/proc/{logger.writer_pid}/task"):
+            assert loop_cpu not in os.sched_getaffinity(int(tid))
+    finally:
+        logger.close("test over")
+
+
+def test_keeping_the_writer_off_its_only_cpu_is_refused(tmp_path):
+    logger = _start(tmp_path / "nowhere.mcap")
+    try:
+        cpu = min(os.sched_getaffinity(0))
+        pin_process(logger.writer_pid, {cpu})
+        with pytest.raises(OSError, match="no CPU left"):
+            logger.keep_off_cpu(cpu)
     finally:
         logger.close("test over")

@@ -237,3 +237,13 @@ def test_time_slice_finding():
     for old_kernel in (lambda: 0, lambda: (_ for _ in ()).throw(OSError("ENOSYS"))):
         f = obstacles.time_slice(left, old_kernel)
         assert f.ok and "Linux >= 6.12" in f.text
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs")
+def test_an_unpinned_loop_is_an_obstacle_and_a_pinned_one_says_what_shares_its_cpu(tmp_path):
+    f = obstacles.cores(RealtimeOptions(cpu=None), tmp_path)
+    assert not f.ok and "loop.realtime.cpu: null" in f.text and "auto" in f.text
+    f = obstacles.cores(RealtimeOptions(cpu=1), tmp_path)
+    assert f.ok and "pinned to CPU 1, not isolated" in f.text and "log writer" in f.text
+    _write(tmp_path / "devices/system/cpu/isolated", "1\n")
+    assert "pinned to CPU 1, isolated (1)" in obstacles.cores(RealtimeOptions(cpu=1), tmp_path).text

@@ -44,3 +44,4 @@ def test_invalid_cpu_is_refused():
     setup.restore()
     assert setup.report() == {"applied": [], "refused": [setup.refused[0]]}
     assert setup.refused[0].startswith("CPU affinity 4096")
+    assert setup.cpu is None  # nothing pinned: nothing to keep the writer off

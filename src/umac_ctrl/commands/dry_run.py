@@ -16,6 +16,7 @@ import sys
 from umac_ctrl.config import parse_transport_url
 from umac_ctrl.errors import UsageError
 from umac_ctrl.pmac.urls import TRANSPORTS
+from umac_ctrl.runtime.affinity import resolve_cpu
 from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
 from umac_ctrl.runtime.preflight.store import emulator_link, warn_above_preflight
 from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_printer
@@ -24,7 +25,7 @@ from umac_ctrl.runtime.session import run_session
 #: The transports whose emulator endpoint dry-run can open (the table says which).
 SCHEMES = tuple(name for name, scheme in TRANSPORTS.items() if scheme.emulator_endpoint)
 # Options dry-run sets itself: passing them through would cut it off from its emulator.
-WIRED_OPTIONS = ("--tcp", "--udp", "--pty", "--ready-file", "--config")
+WIRED_OPTIONS = ("--tcp", "--udp", "--pty", "--ready-file", "--config", "--cpu")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     warn_above_preflight(cfg, emulator_link(scheme, emulator_args(args.emulator_arg)), "dry-run")
     wanted = TRANSPORTS[scheme].emulator_endpoint
     emulator = EmulatorProcess(cfg.source, tcp=wanted == "tcp", udp=wanted == "udp",
-                               pty=wanted == "pty", extra_args=emulator_args(args.emulator_arg))
+                               pty=wanted == "pty", extra_args=emulator_args(args.emulator_arg),
+                               cpu=resolve_cpu(cfg.loop.realtime.cpu))
     try:
         endpoints = emulator.start()
     except EmulatorStartError as exc:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from umac_ctrl.errors import UsageError
+from umac_ctrl.runtime.affinity import pin_process
 
 if TYPE_CHECKING:
     from umac_ctrl.config import Config
@@ -51,6 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ready-file", type=Path, help="write the endpoints here once serving")
     parser.add_argument("--config", type=Path, help="config file (default: the emulator config)")
     parser.add_argument("--seed", type=int, help="plant and fault seed (default plant.seed)")
+    parser.add_argument("--cpu", type=int, metavar="N",
+                        help="run on CPU N only, taking turns with a host loop pinned there "
+                             "(dry-run passes its loop's CPU): sleep between requests instead "
+                             "of polling")
     faults = parser.add_argument_group("fault injection (also settable through --control)")
     for flag, dest, kind, text in _FAULTS:
         faults.add_argument(flag, dest=dest, type=kind, help=text)
@@ -116,6 +121,11 @@ def run(args: argparse.Namespace) -> int:
     except FaultConfigError as exc:
         raise UsageError(str(exc)) from None
     seed = int(cfg.plant.seed if args.seed is None else args.seed)
+    if args.cpu is not None:
+        try:  # before the serving threads start, which inherit it
+            pin_process(os.getpid(), {args.cpu})
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--cpu: cannot run on CPU {args.cpu}: {exc}") from None
     q0, dq0 = _initial_state(cfg)
 
     stop = threading.Event()
@@ -123,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
     emulator = Emulator(cfg.machine, cfg.plant, realtime=True, seed=seed, q0=q0, dq0=dq0)
     try:
         server = EmulatorServer(
-            emulator, tcp=tcp, udp=udp, pty=args.pty, control=control, faults=faults, seed=seed
+            emulator, tcp=tcp, udp=udp, pty=args.pty, control=control, faults=faults, seed=seed,
+            beside_host=args.cpu is not None,
         )
     except OSError as exc:
         for s, h in previous.items():

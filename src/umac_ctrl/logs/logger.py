@@ -31,6 +31,7 @@ from umac_ctrl.logs.handoff import WriterInit
 from umac_ctrl.logs.live_address import LiveAddress
 from umac_ctrl.logs.ring import Ring
 from umac_ctrl.logs.sample import SampleLayout
+from umac_ctrl.runtime.affinity import allowed_cpus, pin_process
 
 _log = logging.getLogger(__name__)
 
@@ -126,6 +127,12 @@ class RunLogger:
         return cls(path=path, layout=layout, samples=samples, messages=messages,
                    process=process, clock=clock, start_ns=start_ns, clock0=clock0,
                    live_url=live_url)
+
+    def keep_off_cpu(self, cpu: int) -> None:
+        """Keep the writer process off ``cpu``, the loop's: its bursts of encoding then never
+        stand between the loop and the CPU. Raises OSError if refused or no CPU is left."""
+        pid = self._process.pid
+        pin_process(pid, allowed_cpus(pid) - {cpu})
 
     # ---- the loop's per-cycle calls -------------------------------------------------------------
 

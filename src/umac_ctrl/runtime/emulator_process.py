@@ -37,7 +37,9 @@ class EmulatorProcess:
     """Start, find and stop an emulator process. Use as a context manager."""
 
     def __init__(self, config: Path, *, tcp: bool = True, udp: bool = True, pty: bool = False,
-                 extra_args: tuple[str, ...] = ()) -> None:
+                 extra_args: tuple[str, ...] = (), cpu: int | None = None) -> None:
+        """``cpu``: the loop's CPU, to run the emulator beside it (``emulator --cpu``;
+        umac_ctrl.runtime.affinity says why), or None to leave it to the scheduler."""
         self.config = Path(config)
         self.args = [sys.executable, "-m", "umac_ctrl.cli", "emulator", "--config",
                      str(self.config)]
@@ -47,6 +49,8 @@ class EmulatorProcess:
             self.args += ["--udp", "127.0.0.1:0"]
         if pty:
             self.args.append("--pty")
+        if cpu is not None:
+            self.args += ["--cpu", str(cpu)]
         self.args += list(extra_args)
         self.endpoints: dict[str, str] = {}
         self.process: subprocess.Popen | None = None

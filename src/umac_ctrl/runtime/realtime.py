@@ -13,6 +13,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from umac_ctrl.runtime.affinity import resolve_cpu
 from umac_ctrl.runtime.libc import libc as _libc
 from umac_ctrl.runtime.timeslice import MAX_SLICE_NS, MIN_SLICE_NS, set_slice_ns
 
@@ -26,7 +27,8 @@ _PR_GET_TIMERSLACK = 30
 
 @dataclass(frozen=True)
 class RealtimeOptions:
-    """What to apply; the fields of config ``loop.realtime``."""
+    """What to apply; the fields of config ``loop.realtime`` (``cpu`` resolved: an int or
+    None, see ``umac_ctrl.runtime.affinity.resolve_cpu``)."""
 
     sched_fifo: bool = False
     priority: int = 80
@@ -42,7 +44,7 @@ class RealtimeOptions:
         return cls(
             sched_fifo=bool(realtime.sched_fifo),
             priority=int(realtime.priority),
-            cpu=None if realtime.cpu is None else int(realtime.cpu),
+            cpu=resolve_cpu(realtime.cpu),
             mlockall=bool(realtime.mlockall),
             gc_freeze=bool(realtime.gc_freeze),
             timer_slack_ns=(
@@ -58,6 +60,7 @@ class RealtimeSetup:
 
     applied: list[str] = field(default_factory=list)
     refused: list[str] = field(default_factory=list)
+    cpu: int | None = None  # the CPU the loop thread was pinned to
     _undo: list[Callable[[], None]] = field(default_factory=list, repr=False)
 
     def restore(self) -> None:
@@ -102,6 +105,7 @@ def _affinity(setup: RealtimeSetup, cpu: int) -> None:
         setup._refuse(what, exc)
         return
     setup.applied.append(what)
+    setup.cpu = cpu
     setup._undo.append(lambda: os.sched_setaffinity(0, old))
 
 

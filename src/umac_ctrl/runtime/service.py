@@ -208,6 +208,7 @@ class ControlService:
         self._prepare_watchdog()
         if self.realtime:
             self._rt = apply_realtime(RealtimeOptions.from_config(self.cfg.loop.realtime))
+            self._keep_writer_off(self._rt)
             for refused in self._rt.refused:
                 self._event(3, f"real-time measure refused: {refused}")
         self.pmac.command(commands.enable_plc(safety.watchdog_plc))
@@ -437,6 +438,19 @@ class ControlService:
             first = int(word[:6], 16)
             if not first & STATUS_AMP_ENABLED or first & STATUS_OPEN_LOOP:
                 raise StartupError(f"motor #{motor} did not close its loop (status {word})")
+
+    def _keep_writer_off(self, setup: RealtimeSetup) -> None:
+        """The log writer off the CPU the loop was pinned to, recorded like the other
+        real-time measures."""
+        if setup.cpu is None or self.logger is None:
+            return
+        what = f"log writer kept off CPU {setup.cpu}"
+        try:
+            self.logger.keep_off_cpu(setup.cpu)
+        except OSError as exc:
+            setup._refuse(what, exc)
+            return
+        setup.applied.append(what)
 
     def _prepare_watchdog(self) -> None:
         """Background PLCs on (I5) and the watchdog PLC downloaded if configured."""

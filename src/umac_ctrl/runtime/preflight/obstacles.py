@@ -135,12 +135,13 @@ def cores(opts: RealtimeOptions, sys_root: Path = Path("/sys")) -> Finding:
         return Finding("cores", False, f"{usable} usable core: the loop shares it with "
                                        "everything else; use a PC with 2 or more cores")
     if opts.cpu is None:
-        return Finding("cores", True, f"{usable} usable; the loop is not pinned: for fewer "
-                                      "misses set loop.realtime.cpu to a core isolated with "
-                                      "isolcpus= on the kernel command line")
+        return Finding("cores", False, f"{usable} usable; the loop is not pinned "
+                                       "(loop.realtime.cpu: null): set it to auto, so that "
+                                       "the log writer stays off the loop's CPU")
     where = f"isolated ({isolated})" if isolated else "not isolated (isolcpus= unset)"
     return Finding("cores", True, f"{usable} usable; the loop is pinned to CPU {opts.cpu}, "
-                                  f"{where}")
+                                  f"{where}; the log writer is kept off it and a dry-run's "
+                                  "emulator runs beside it")
 
 
 def timer_slack(opts: RealtimeOptions, proc: Path = Path("/proc")) -> Finding:

@@ -1,0 +1,64 @@
+"""Where the loop runs and what is kept on or off its CPU (umac_ctrl.runtime.affinity), on real
+processes: the affinity each thread ends up with is read back from the kernel."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from umac_ctrl.runtime.affinity import AUTO, allowed_cpus, pin_process, resolve_cpu, threads_of
+from umac_ctrl.runtime.realtime import RealtimeOptions, apply_realtime
+
+TWO_CPUS = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs")
+
+
+@pytest.mark.parametrize(("setting", "allowed", "cpu"), [
+    (AUTO, {0, 1}, 1),
+    (AUTO, {0, 2, 5}, 5),
+    (AUTO, {3}, None),   # one CPU: nothing to keep apart, so no pinning
+    (None, {0, 1}, None),
+    (0, {0, 1}, 0),
+    (7, {0, 1}, 7),      # an explicit CPU is taken as given (refused when applied)
+])
+def test_resolve_cpu(setting, allowed, cpu):
+    assert resolve_cpu(setting, allowed) == cpu
+
+
+THREADS = "import threading, time; [threading.Thread(target=time.sleep, args=(30,), " \
+          "daemon=True).start() for _ in range(2)]; print('up', flush=True); time.sleep(30)"
+
+
+@TWO_CPUS
+def test_pin_process_pins_every_thread_of_a_running_process():
+    child = subprocess.Popen([sys.executable, "-c", THREADS], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline() == "up\n"
+        cpu = max(allowed_cpus())
+        pin_process(child.pid, {cpu})
+        tids = threads_of(child.pid)
+        assert len(tids) == 3
+        assert all(os.sched_getaffinity(tid) == {cpu} for tid in tids)
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_pin_process_to_no_cpu_is_refused():
+    with pytest.raises(OSError, match="no CPU left"):
+        pin_process(os.getpid(), set())
+
+
+@TWO_CPUS
+def test_the_loop_pinned_by_auto_reports_its_cpu_and_is_put_back():
+    before = os.sched_getaffinity(0)
+    setup = apply_realtime(RealtimeOptions(cpu=resolve_cpu(AUTO), gc_freeze=False))
+    try:
+        assert setup.cpu == max(before)
+        assert os.sched_getaffinity(0) == {max(before)}
+        assert f"CPU affinity {max(before)}" in setup.applied
+    finally:
+        setup.restore()
+    assert os.sched_getaffinity(0) == before
