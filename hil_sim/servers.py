@@ -5,7 +5,8 @@ it waits in ``select`` until a request arrives or the next servo tick is due, br
 up to the present before it reads any request, and runs each tick at its deadline — so no
 request waits for another thread, and no thread waits for the GIL. While a host sends a
 regular cycle (hil_sim.rhythm) it also integrates the plant ahead after each reply and polls
-instead of sleeping when the next request is due.
+instead of sleeping when the next request is due — unless it runs beside the host on one CPU
+(``beside_host``): then it does neither, and its ticks wait through the host's turns.
 
 - TCP (port 1025 by default): a stream of Ethernet requests; several requests may share a
   read, and one may be split across reads. Each connection is its own session.
@@ -31,6 +32,7 @@ import contextlib
 import heapq
 import itertools
 import json
+import math
 import os
 import random
 import selectors
@@ -44,12 +46,17 @@ from typing import Any
 from hil_sim.emulator import Emulator
 from hil_sim.ethernet import ERR_FRAMING, EthernetSession, FramingError, request_size
 from hil_sim.faults import FaultConfig, FaultConfigError, FaultInjector
-from hil_sim.rhythm import POLL_LEAD_S, RequestRhythm
+from hil_sim.rhythm import POLL_LEAD_S, POLL_TAIL_S, RequestRhythm
 
 MAX_UDP_PEERS = 64
 MAX_CONTROL_LINE = 65536
 IDLE_POLL_S = 0.02  # how often program output (SEND) is pushed to the serial port
 AHEAD_COST_SMOOTHING = 0.2
+#: Beside its host on one CPU, the host's turns, when servo ticks wait (see _host_turn_end):
+#: after a reply, while the host computes its next outputs (about 100-150 us) ...
+HOST_COMPUTE_S = 200e-6
+#: ... and before its next request, while it spins up to its deadline (loop.spin_us, 200 us).
+HOST_SPIN_S = 300e-6
 _HOST_REQUESTS = frozenset({"udp", "tcp", "pty"})  # the endpoints a host cycle talks through
 
 
@@ -101,6 +108,7 @@ class EmulatorServer:
         # polling nor integrating ahead has a CPU to itself: both would only hold the one the
         # host needs (docs/EMULATOR.md, Clocks).
         self.beside_host = beside_host
+        self._served_at = -math.inf  # when the host's last request had been answered
         self.faults = faults or FaultConfig()
         self.injector = FaultInjector(self.faults, random.Random(seed))
         # select(2) has a microsecond timeout; epoll and poll round it up to a millisecond,
@@ -219,7 +227,10 @@ class EmulatorServer:
     def _loop(self) -> None:
         sync, rhythm = self.emulator.sync, self._rhythm
         while not self._stopping:
-            wake = min(sync(defer=True), time.monotonic() + IDLE_POLL_S)
+            # In the host's turn the due ticks wait (a request that comes runs them first).
+            now = time.monotonic()
+            turn_end = self._host_turn_end(now)
+            wake = min(sync(defer=True), now + IDLE_POLL_S) if turn_end is None else turn_end
             if self._pending:
                 wake = min(wake, self._pending[0][0])
             # Every request then runs the ticks due at its arrival first (Emulator._now).
@@ -232,13 +243,30 @@ class EmulatorServer:
                     rhythm.arrived(time.monotonic())
                     served = True
                 getattr(self, f"_on_{kind}")(key.fileobj, conn)
-            if served and not self.beside_host:
+            if served and self.beside_host:
+                self._served_at = time.monotonic()
+            elif served:
                 self._step_ahead()
             now = time.monotonic()
             while self._pending and self._pending[0][0] <= now:
                 _due, _seq, send = heapq.heappop(self._pending)
                 send()
             self._flush_unsolicited()
+
+    def _host_turn_end(self, now: float) -> float | None:
+        """Beside the host, when the host's present turn on the CPU ends, or None when it is
+        not the host's turn (or it keeps no rhythm): while it computes after a reply and
+        while it waits for its next deadline, a servo tick would only delay it."""
+        if not self.beside_host:
+            return None
+        due = self._rhythm.expected(now)
+        if due is None:
+            return None
+        if now < self._served_at + HOST_COMPUTE_S:
+            return self._served_at + HOST_COMPUTE_S
+        if now >= due - HOST_SPIN_S:
+            return due + POLL_TAIL_S
+        return None
 
     def _step_ahead(self) -> None:
         """The outputs just received hold until the host's next request: integrate the plant

@@ -1,6 +1,7 @@
-"""The emulator beside its host on one CPU (``umac-ctrl emulator --cpu``) does its work only
-while the host waits for it: it never integrates ahead, which on its own CPU it does after each
-reply. A real server with its I/O thread running, a real UDP client sending a 1-kHz cycle."""
+"""The emulator beside its host on one CPU (``umac-ctrl emulator --cpu``) keeps out of the
+host's turns: it never integrates ahead, which on its own CPU it does after each reply (a real
+server with its I/O thread running, a real UDP client sending a 1-kHz cycle), and its servo
+ticks wait while the host computes and while it spins up to its next request."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import pytest
 from emu_bytes import address, getresponse
 
 from hil_sim.emulator import Emulator
-from hil_sim.servers import EmulatorServer
+from hil_sim.rhythm import POLL_TAIL_S
+from hil_sim.servers import HOST_COMPUTE_S, HOST_SPIN_S, EmulatorServer
 
 
 def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> int:
@@ -45,3 +47,42 @@ def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> int:
 def test_it_integrates_ahead_after_each_request_only_on_a_cpu_of_its_own(cfg, beside_host,
                                                                            expected):
     assert _step_aheads(cfg, beside_host=beside_host) == expected
+
+
+@pytest.fixture
+def beside(cfg):
+    """Makes servers beside their host whose last request came at t and was answered at once;
+    the rhythm expects the next one at t + period_s. Returns (server, t); closes them after."""
+    made = []
+
+    def make(period_s: float = 1e-3) -> tuple[EmulatorServer, float]:
+        server = EmulatorServer(Emulator(cfg.machine, cfg.plant, realtime=True), control=None,
+                                beside_host=True)
+        made.append(server)
+        t = 100.0
+        server._rhythm.arrived(t - period_s)
+        server._rhythm.arrived(t)
+        server._served_at = t
+        return server, t
+
+    yield make
+    for server in made:
+        server._close_all()
+
+
+def test_beside_its_host_ticks_wait_while_the_host_computes_and_before_its_next_request(beside):
+    server, t = beside()
+    end_compute, due = t + HOST_COMPUTE_S, t + 1e-3
+    assert server._host_turn_end(t + 1e-6) == end_compute
+    assert server._host_turn_end(end_compute) is None  # the host sleeps: ticks run on time
+    assert server._host_turn_end(due - HOST_SPIN_S - 1e-6) is None
+    assert server._host_turn_end(due - HOST_SPIN_S) == due + POLL_TAIL_S
+    assert server._host_turn_end(due + POLL_TAIL_S + 1e-6) is None  # no request came: no rhythm
+
+
+def test_without_a_rhythm_or_on_a_cpu_of_its_own_ticks_never_wait(beside):
+    server, t = beside(period_s=1.0)  # a gap over MAX_PERIOD_S: not a control cycle
+    assert server._host_turn_end(t + 1e-6) is None
+    server, t = beside()
+    server.beside_host = False
+    assert server._host_turn_end(t + 1e-6) is None
