@@ -463,10 +463,9 @@ def exchange_vs_bare(kind: str) -> Callable[[bool, Calibration | None], Measurem
 
 
 def _emulator_process(cfg: Config, *, tcp: bool = False, udp: bool = False):
-    from umac_ctrl.runtime.affinity import resolve_cpu
-    from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
+    from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError, beside_loop
 
-    proc = EmulatorProcess(cfg.source, tcp=tcp, udp=udp, cpu=resolve_cpu(cfg.loop.realtime.cpu))
+    proc = EmulatorProcess(cfg.source, tcp=tcp, udp=udp, cpu=beside_loop(cfg.loop.realtime))
     try:
         proc.start()
     except EmulatorStartError as exc:

@@ -10,7 +10,14 @@ import sys
 import pytest
 
 from umac_ctrl.runtime.affinity import AUTO, allowed_cpus, pin_process, resolve_cpu, threads_of
-from umac_ctrl.runtime.realtime import RealtimeOptions, apply_realtime
+from umac_ctrl.runtime.emulator_process import beside_loop
+from umac_ctrl.runtime.realtime import (
+    RealtimeOptions,
+    apply_realtime,
+    fifo_granted,
+    fifo_refusal,
+    loop_cpu,
+)
 
 TWO_CPUS = pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs")
 
@@ -62,3 +69,32 @@ def test_the_loop_pinned_by_auto_reports_its_cpu_and_is_put_back():
     finally:
         setup.restore()
     assert os.sched_getaffinity(0) == before
+
+
+class _Realtime:
+    """The keys of config ``loop.realtime`` that placement reads."""
+
+    def __init__(self, cpu, sched_fifo=False, priority=10) -> None:
+        self.cpu, self.sched_fifo, self.priority = cpu, sched_fifo, priority
+
+
+@TWO_CPUS
+def test_auto_pins_a_loop_without_sched_fifo_and_puts_its_emulator_beside_it():
+    cpu = max(allowed_cpus())
+    assert loop_cpu(_Realtime(AUTO)) == cpu
+    assert beside_loop(_Realtime(AUTO)) == cpu
+    # Priority 0 is refused whatever the privileges: the loop runs without SCHED_FIFO.
+    assert loop_cpu(_Realtime(AUTO, sched_fifo=True, priority=0)) == cpu
+    assert beside_loop(_Realtime(AUTO, sched_fifo=True, priority=0)) == cpu
+
+
+@TWO_CPUS
+def test_a_loop_that_gets_sched_fifo_is_left_to_the_scheduler_and_so_is_its_emulator():
+    granted = fifo_refusal(10) is None  # root or CAP_SYS_NICE
+    cpu = max(allowed_cpus())
+    assert fifo_granted(_Realtime(AUTO, sched_fifo=True)) == granted
+    assert loop_cpu(_Realtime(AUTO, sched_fifo=True)) == (None if granted else cpu)
+    assert beside_loop(_Realtime(AUTO, sched_fifo=True)) == (None if granted else cpu)
+    # A CPU given by number pins the loop in any case; the emulator still keeps off it.
+    assert loop_cpu(_Realtime(0, sched_fifo=True)) == 0
+    assert beside_loop(_Realtime(0, sched_fifo=True)) == (None if granted else 0)

@@ -16,8 +16,7 @@ import sys
 from umac_ctrl.config import parse_transport_url
 from umac_ctrl.errors import UsageError
 from umac_ctrl.pmac.urls import TRANSPORTS
-from umac_ctrl.runtime.affinity import resolve_cpu
-from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
+from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError, beside_loop
 from umac_ctrl.runtime.preflight.store import emulator_link, warn_above_preflight
 from umac_ctrl.runtime.runcmd import add_common_arguments, finish, load, status_printer
 from umac_ctrl.runtime.session import run_session
@@ -66,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     wanted = TRANSPORTS[scheme].emulator_endpoint
     emulator = EmulatorProcess(cfg.source, tcp=wanted == "tcp", udp=wanted == "udp",
                                pty=wanted == "pty", extra_args=emulator_args(args.emulator_arg),
-                               cpu=resolve_cpu(cfg.loop.realtime.cpu))
+                               cpu=beside_loop(cfg.loop.realtime))
     try:
         endpoints = emulator.start()
     except EmulatorStartError as exc:

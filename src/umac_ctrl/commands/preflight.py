@@ -29,8 +29,7 @@ from umac_ctrl.pmac import (
     open_transport,
 )
 from umac_ctrl.pmac.urls import TRANSPORTS
-from umac_ctrl.runtime.affinity import resolve_cpu
-from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError
+from umac_ctrl.runtime.emulator_process import EmulatorProcess, EmulatorStartError, beside_loop
 from umac_ctrl.runtime.preflight.probe import run_preflight
 from umac_ctrl.runtime.preflight.report import text
 from umac_ctrl.runtime.preflight.store import emulator_link, save
@@ -91,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         wanted = TRANSPORTS[scheme].emulator_endpoint
         emulator = EmulatorProcess(cfg.source, tcp=wanted == "tcp", udp=wanted == "udp",
                                    pty=wanted == "pty", extra_args=extra,
-                                   cpu=resolve_cpu(cfg.loop.realtime.cpu))
+                                   cpu=beside_loop(cfg.loop.realtime))
         try:
             url = emulator_url(scheme, emulator.start(), cfg.transport.url)
         except EmulatorStartError as exc:

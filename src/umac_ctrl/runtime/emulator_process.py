@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from umac_ctrl.runtime.realtime import fifo_granted, loop_cpu
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -27,6 +29,14 @@ def _terminate_with_parent() -> None:
     """In the child before exec: SIGTERM when the parent dies (Linux prctl; a no-op elsewhere)."""
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def beside_loop(realtime: Any) -> int | None:
+    """The CPU to start a loop's emulator on, for config ``loop.realtime``: the loop's, so that
+    the two take turns on it — unless the loop gets SCHED_FIFO: then the emulator (SCHED_FIFO
+    too, ``follow_loop``) is better off where the scheduler puts it; on the loop's CPU the two
+    only waited for each other (2.4-4.4 % missed at 1 kHz, docs/benchmarks.md)."""
+    return None if fifo_granted(realtime) else loop_cpu(realtime)
 
 
 class EmulatorStartError(RuntimeError):

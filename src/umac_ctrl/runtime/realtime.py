@@ -10,10 +10,11 @@ import ctypes
 import gc
 import logging
 import os
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from umac_ctrl.runtime.affinity import resolve_cpu
+from umac_ctrl.runtime.affinity import AUTO, resolve_cpu
 from umac_ctrl.runtime.libc import libc as _libc
 from umac_ctrl.runtime.timeslice import MAX_SLICE_NS, MIN_SLICE_NS, set_slice_ns
 
@@ -44,7 +45,7 @@ class RealtimeOptions:
         return cls(
             sched_fifo=bool(realtime.sched_fifo),
             priority=int(realtime.priority),
-            cpu=resolve_cpu(realtime.cpu),
+            cpu=loop_cpu(realtime),
             mlockall=bool(realtime.mlockall),
             gc_freeze=bool(realtime.gc_freeze),
             timer_slack_ns=(
@@ -78,6 +79,40 @@ class RealtimeSetup:
     def _refuse(self, what: str, why: object) -> None:
         self.refused.append(f"{what}: {why}")
         log.warning("real-time: %s refused (%s); running without it", what, why)
+
+
+def fifo_refusal(priority: int) -> str | None:
+    """Try SCHED_FIFO in a thread of its own (the policy is per thread): None if permitted."""
+    if not hasattr(os, "sched_setscheduler"):
+        return "not supported on this platform"
+    result: list[str | None] = []
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            result.append(None)
+        except (OSError, ValueError) as exc:
+            result.append(str(exc))
+
+    probe = threading.Thread(target=attempt, name="fifo-probe")
+    probe.start()
+    probe.join()
+    return result[0]
+
+
+def fifo_granted(realtime) -> bool:
+    """Whether config ``loop.realtime`` asks for SCHED_FIFO and this process may have it."""
+    return bool(realtime.sched_fifo) and fifo_refusal(int(realtime.priority)) is None
+
+
+def loop_cpu(realtime) -> int | None:
+    """The CPU to pin the loop to for config ``loop.realtime``: an int is itself, ``auto``
+    the choice of ``resolve_cpu`` — but none when the loop gets SCHED_FIFO: then it and the
+    emulator preempt everything else wherever they run, and left to the scheduler they missed
+    fewer cycles at 1.5-2 kHz than pinned (docs/benchmarks.md, 2026-12-17 night)."""
+    if realtime.cpu == AUTO and fifo_granted(realtime):
+        return None
+    return resolve_cpu(realtime.cpu)
 
 
 def _sched_fifo(setup: RealtimeSetup, priority: int) -> None:

@@ -9,12 +9,11 @@ from __future__ import annotations
 import os
 import platform
 import resource
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from umac_ctrl.runtime.realtime import RealtimeOptions
+from umac_ctrl.runtime.realtime import RealtimeOptions, fifo_refusal
 from umac_ctrl.runtime.timeslice import slice_ns
 
 UNIT = "config/umac-ctrl.service"
@@ -57,27 +56,8 @@ def cpu_model(proc: Path = Path("/proc")) -> str:
     return platform.processor() or platform.machine()
 
 
-def _fifo_refusal(priority: int) -> str | None:
-    """Try SCHED_FIFO in a thread of its own (the policy is per thread): None if permitted."""
-    if not hasattr(os, "sched_setscheduler"):
-        return "not supported on this platform"
-    result: list[str | None] = []
-
-    def attempt() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            result.append(None)
-        except (OSError, ValueError) as exc:
-            result.append(str(exc))
-
-    probe = threading.Thread(target=attempt, name="preflight-fifo-probe")
-    probe.start()
-    probe.join()
-    return result[0]
-
-
 def sched_fifo(opts: RealtimeOptions) -> Finding:
-    refused = _fifo_refusal(opts.priority)
+    refused = fifo_refusal(opts.priority)
     name = f"SCHED_FIFO priority {opts.priority}"
     how = (f"run as the unit {UNIT} does (AmbientCapabilities=CAP_SYS_NICE, LimitRTPRIO=99) "
            "or as root")
