@@ -5,6 +5,7 @@ than any code path (docs/benchmarks.md, 2026-12-17 night): a wake-up across vCPU
 hundreds of microseconds, and whatever runs beside the loop delays it. So the loop takes one
 CPU, the log writer is kept off it, and the emulator — which only ever works while the loop
 waits for its reply, and the other way round — takes turns with the loop on the same CPU.
+With SCHED_FIFO the loop is placed by the scheduler instead (``realtime.loop_cpu``).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ _PR_GET_TIMERSLACK = 30
 @dataclass(frozen=True)
 class RealtimeOptions:
     """What to apply; the fields of config ``loop.realtime`` (``cpu`` resolved: an int or
-    None, see ``umac_ctrl.runtime.affinity.resolve_cpu``)."""
+    None, see :func:`loop_cpu`)."""
 
     sched_fifo: bool = False
     priority: int = 80
