@@ -115,7 +115,7 @@ loop:                        # required
   realtime:             # default: every key's default
     sched_fifo: false   # SCHED_FIFO when permitted (root or CAP_SYS_NICE); warned when refused; default false
     priority: 80        # 1..99; default 80
-    cpu: auto           # the loop's CPU (int), auto = the last of 2 or more, null = none; the log writer kept off it, the emulator beside it; default auto
+    cpu: auto           # the loop's CPU (int), auto = the last of 2 or more (none with SCHED_FIFO), null = none; the log writer kept off it, the emulator beside it; default auto
     mlockall: false     # lock memory to avoid page faults; default false
     gc_freeze: true     # gc.freeze() + gc.disable() after start-up; default true
     timer_slack_ns: 1   # ns, >= 1: PR_SET_TIMERSLACK for the loop thread; null = leave as is; default 1

@@ -88,7 +88,7 @@ loop:                        # required
   realtime:                  # default: every key's default
     sched_fifo: true         # SCHED_FIFO when permitted (root or CAP_SYS_NICE), warned when refused; default false
     priority: 80             # 1..99; default 80
-    cpu: auto                # the loop's CPU (integer), auto = the last of 2 or more, null = none; the log writer is kept off it; default auto
+    cpu: auto                # the loop's CPU (integer), auto = the last of 2 or more (none with SCHED_FIFO), null = none; the log writer is kept off it; default auto
     mlockall: true           # lock memory so the loop never page-faults; default false
     gc_freeze: true          # gc.freeze() + gc.disable() after start-up; default true
     timer_slack_ns: 1        # ns, PR_SET_TIMERSLACK of the loop thread, >= 1; null = leave as is; default 1
