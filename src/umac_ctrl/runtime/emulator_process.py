@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from umac_ctrl.runtime.affinity import threads_of
 from umac_ctrl.runtime.realtime import fifo_granted, loop_cpu
 
 _PR_SET_PDEATHSIG = 1
@@ -110,8 +111,8 @@ class EmulatorProcess:
         if self.process is None:
             return "the emulator is not running"
         try:
-            for tid in os.listdir(f"/proc/{self.process.pid}/task"):
-                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            for tid in threads_of(self.process.pid):
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         except (OSError, ValueError) as exc:
             return f"emulator SCHED_FIFO {priority}: {exc}"
         return None
