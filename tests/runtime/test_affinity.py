@@ -13,6 +13,7 @@ from umac_ctrl.runtime.affinity import AUTO, allowed_cpus, pin_process, resolve_
 from umac_ctrl.runtime.emulator_process import beside_loop
 from umac_ctrl.runtime.realtime import (
     RealtimeOptions,
+    RealtimeSetup,
     apply_realtime,
     fifo_granted,
     fifo_refusal,
@@ -98,3 +99,50 @@ def test_a_loop_that_gets_sched_fifo_is_left_to_the_scheduler_and_so_is_its_emul
     # A CPU given by number pins the loop in any case; the emulator still keeps off it.
     assert loop_cpu(_Realtime(0, sched_fifo=True)) == 0
     assert beside_loop(_Realtime(0, sched_fifo=True)) == (None if granted else 0)
+
+
+@pytest.fixture
+def service_with_a_log(tmp_path):
+    """A service (sim:// emulator, no real-time measures of its own) logging to a real writer
+    process."""
+    from umac_ctrl.config import default_config_path, load_config
+    from umac_ctrl.logs import RunLogger
+    from umac_ctrl.pmac import Pmac, open_transport
+    from umac_ctrl.runtime.clock import VirtualClock
+    from umac_ctrl.runtime.service import ControlService
+    from umac_ctrl.runtime.session import controller_from_config
+    from umac_ctrl.runtime.stepped import make_emulator
+    from umac_ctrl.trajectory import trajectory_from_config
+
+    cfg = load_config(default_config_path())
+    logger = RunLogger.start(tmp_path / "run.mcap", n_joints=cfg.n_joints,
+                             joint_names=[j.name for j in cfg.machine.joints], metadata={})
+    pmac = Pmac(open_transport("sim://", timeout_s=0.02, sim_peer=make_emulator(cfg)))
+    service = ControlService(cfg, pmac, controller_from_config(cfg), trajectory_from_config(cfg),
+                             clock=VirtualClock(), logger=logger, expect_emulator=True,
+                             realtime=False)
+    yield service
+    logger.close("test over")
+    pmac.close()
+
+
+def test_a_writer_that_cannot_leave_the_loops_cpu_is_a_refused_measure_not_an_error(
+        service_with_a_log):
+    service = service_with_a_log
+    cpu = min(allowed_cpus())
+    pin_process(service.logger.writer_pid, {cpu})
+    setup = RealtimeSetup(cpu=cpu)
+    service._keep_writer_off(setup)
+    assert setup.applied == []
+    assert len(setup.refused) == 1
+    assert setup.refused[0].startswith(f"log writer kept off CPU {cpu}: no CPU left")
+
+
+@TWO_CPUS
+def test_a_writer_kept_off_the_loops_cpu_is_an_applied_measure(service_with_a_log):
+    service = service_with_a_log
+    cpu = max(allowed_cpus())
+    setup = RealtimeSetup(cpu=cpu)
+    service._keep_writer_off(setup)
+    assert setup.applied == [f"log writer kept off CPU {cpu}"] and setup.refused == []
+    assert cpu not in allowed_cpus(service.logger.writer_pid)
