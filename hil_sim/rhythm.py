@@ -9,6 +9,9 @@ a sleeping server cannot (hil_sim.servers):
 - integrate the plant of the servo ticks due before it right after the previous reply, while
   the host computes (``Emulator.step_ahead``), so those ticks no longer stand in its way.
 
+Beside its host on one CPU the emulator does neither; it uses the prediction only to keep its
+servo ticks out of the host's turns (``EmulatorServer._host_turn_end``).
+
 Nothing a host sees depends on this prediction, only when the emulator does its work.
 """
 
