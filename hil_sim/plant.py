@@ -14,6 +14,7 @@ composes it for floats here, and ``hil_sim.batch`` for arrays of runs.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -21,11 +22,13 @@ from typing import Any
 import numpy as np
 
 from hil_sim.disturbance import Disturbance
+from umac_ctrl.compiled import kernels
 from umac_ctrl.mechanism import (
     N_JOINTS,
     NominalModel,
     SideParams,
     lower_intersection,
+    side_kernel_values,
     side_terms,
     solve_sym3,
 )
@@ -259,6 +262,28 @@ def _decay(u: float) -> float:
 
 _rhs = make_rhs(side_terms, math.sqrt, math.tanh, _sigmoid, _decay)
 
+# What the compiled kernel (src/umac_ctrl/_dynamics.c, struct Params) reads after the two
+# sides (umac_ctrl.mechanism.side_kernel_values), in its order.
+_DRIVE_FIELDS = ("fv_slider", "fc_slider", "fv_wheel", "fc_wheel")
+_COEFF_FIELDS = ("k_lin", "c_lin", "k_rot", "c_rot", "vs_slider", "vs_wheel", "surface_z",
+                 "width", "buoyancy", "drag", "slam", "slam_tau", "rot_quad", "rot_lin")
+
+
+def kernel_params(c: Coefficients) -> bytes:
+    """The coefficients of one plant (floats, not run arrays) as the compiled kernel takes
+    them."""
+    values = side_kernel_values(c.left) + side_kernel_values(c.right)
+    values += [getattr(drive, f) for drive in (c.left_drive, c.right_drive) for f in _DRIVE_FIELDS]
+    values += [getattr(c, f) for f in _COEFF_FIELDS]
+    return struct.pack(f"{len(values)}d", *values)
+
+
+def compiled_rhs() -> Callable | None:
+    """The compiled ``rhs(params, t, x, tau, t_in, dist)``: the list ``_rhs`` gives, bit for
+    bit, or None where ``_rhs`` would raise (then run ``_rhs``, which says why); None when the
+    package was installed without it."""
+    return None if kernels is None else kernels.rhs
+
 
 def entry_time(c: Coefficients, t0: float, z0: float, t1: float, z1: float) -> float | None:
     """When P crossed the bath surface going down within [t0, t1] (σ > 0.5), else None."""
@@ -320,6 +345,18 @@ class Plant:
         )
         self.t_in = [math.inf, math.inf]
         self._heights: list[tuple | None] = [None, None]  # see _height
+        # Two thirds of a servo tick were this right-hand side in Python (docs/benchmarks.md).
+        self._compiled = compiled_rhs()
+
+    @property
+    def coeffs(self) -> Coefficients:
+        """The force-model coefficients (replaceable, e.g. by one run's of a batch)."""
+        return self._coeffs
+
+    @coeffs.setter
+    def coeffs(self, c: Coefficients) -> None:
+        self._coeffs = c
+        self._params = kernel_params(c)  # what the compiled kernel reads of them
 
     def reset(self) -> None:
         """Forget the bath entry (a new run); the disturbance keeps its seeded draws."""
@@ -349,7 +386,12 @@ class Plant:
 
     def derivative_list(self, t: float, x: Sequence[float], tau: Sequence[float]) -> list[float]:
         """ẋ as a list of 12 floats (the fast path the integrators use)."""
-        return _rhs(self.coeffs, t, x, tau, self.t_in, self.disturbance.values(t))
+        dist = self.disturbance.values(t)
+        if self._compiled is not None:
+            dx = self._compiled(self._params, t, x, tau, self.t_in, dist)
+            if dx is not None:
+                return dx
+        return _rhs(self.coeffs, t, x, tau, self.t_in, dist)
 
     def derivative(self, t: float, x: Sequence[float], tau: Sequence[float]) -> np.ndarray:
         """ẋ = [q̇, q̈] for commanded joint forces τ, shape (12,)."""

@@ -15,12 +15,14 @@ where every argument is an array of runs.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from umac_ctrl.compiled import kernels
 from umac_ctrl.libm import libm_cos, libm_sin
 
 N_SIDE = 3
@@ -284,6 +286,32 @@ side_terms_array = make_side_kernel(np.sqrt, np.sin, np.cos)
 side_terms_exact = make_side_kernel(np.sqrt, libm_sin, libm_cos)
 """Arrays with bit for bit the results of ``side_terms`` element by element."""
 
+# What the compiled kernels (src/umac_ctrl/_dynamics.c, struct Side) read, in their order.
+_KERNEL_FIELDS = ("link1", "link2", "spacing", "ratio", "gravity", "quarter1", "quarter2",
+                  "half1", "half2", "rod1", "rod2", "inv_l1sq", "inv_l2sq", "m_at_p", "m_diag1",
+                  "m_diag2", "m_wheel", "load_moment", "load_moment_r", "weight_p", "weight1",
+                  "weight2")
+
+
+def side_kernel_values(p: SideParams) -> list[float]:
+    """One side's parameters (floats, not run arrays) in the compiled kernels' order."""
+    return [float(getattr(p, f)) for f in _KERNEL_FIELDS]
+
+
+def compiled_side_terms(p: SideParams) -> Callable[..., SideTerms]:
+    """``side_terms`` for the one side ``p``, as ``side(q1, q2, φ, q̇1, q̇2, φ̇)``: the
+    compiled kernel where the package has it (bit for bit the same terms), the Python one
+    where it has not or where the Python one raises (which then says why)."""
+    if kernels is None:
+        return lambda *state: side_terms(p, *state)
+    compiled, packed = kernels.side, struct.pack(f"{len(_KERNEL_FIELDS)}d", *side_kernel_values(p))
+
+    def side(*state: float) -> SideTerms:
+        terms = compiled(packed, *state)
+        return side_terms(p, *state) if terms is None else terms
+
+    return side
+
 
 def solve_sym3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
     """Solve the symmetric positive definite 3×3 system M x = r (floats or arrays of runs).
@@ -314,6 +342,7 @@ class NominalModel:
 
     def __init__(self, geometry: Any, masses: Any) -> None:
         self.params = SideParams.from_config(geometry, masses)
+        self._side = compiled_side_terms(self.params)  # the two sides are the same
 
     def mass(self, q: np.ndarray) -> np.ndarray:
         """M̂(q), shape (6, 6), block diagonal with one 3×3 block per side."""
@@ -327,9 +356,9 @@ class NominalModel:
     def mass_times(self, q: Sequence[float], dq: Sequence[float],
                    v: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(M̂(q)·v, bias(q, q̇)) as six floats each, for six floats each (the step's path)."""
-        p = self.params
-        left = side_terms(p, q[0], q[1], q[2], dq[0], dq[1], dq[2])
-        right = side_terms(p, q[3], q[4], q[5], dq[3], dq[4], dq[5])
+        side = self._side
+        left = side(q[0], q[1], q[2], dq[0], dq[1], dq[2])
+        right = side(q[3], q[4], q[5], dq[3], dq[4], dq[5])
         ml, bl = _block_times(left, v[0], v[1], v[2])
         mr, br = _block_times(right, v[3], v[4], v[5])
         return ml + mr, bl + br
@@ -338,11 +367,11 @@ class NominalModel:
         """(M̂(q) of shape (6, 6), bias(q, q̇) of shape (6,))."""
         qs = q.tolist() if isinstance(q, np.ndarray) else list(q)
         vs = dq.tolist() if isinstance(dq, np.ndarray) else list(dq)
-        p = self.params
-        a11, a12, a13, a22, a23, a33, a1, a2, a3 = side_terms(
-            p, qs[0], qs[1], qs[2], vs[0], vs[1], vs[2])[:9]
-        b11, b12, b13, b22, b23, b33, b1, b2, b3 = side_terms(
-            p, qs[3], qs[4], qs[5], vs[3], vs[4], vs[5])[:9]
+        side = self._side
+        a11, a12, a13, a22, a23, a33, a1, a2, a3 = side(qs[0], qs[1], qs[2], vs[0], vs[1],
+                                                        vs[2])[:9]
+        b11, b12, b13, b22, b23, b33, b1, b2, b3 = side(qs[3], qs[4], qs[5], vs[3], vs[4],
+                                                        vs[5])[:9]
         mass = np.array(
             (
                 (a11, a12, a13, 0.0, 0.0, 0.0),

@@ -1,0 +1,15 @@
+"""The compiled mechanism kernels (src/umac_ctrl/_dynamics.c), or None without them.
+
+setup.py builds them where the install has a C compiler; where it has none, the install
+still succeeds and every caller runs the Python kernels, which give the same bits, slower.
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+kernels: ModuleType | None
+try:
+    from umac_ctrl import _dynamics as kernels
+except ImportError:
+    kernels = None
