@@ -564,6 +564,11 @@ def _m_open_loop(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> No
     value = _signed_number(sc)
     if value is None:
         raise CommandError(3)
+    open_loop(it, port, value)
+
+
+def open_loop(it: Interpreter, port: Port, value: float) -> None:
+    """``#nO{value}`` once its value is read: the addressed motor to open loop at value %."""
     it._not_running(port)
     m = it._motor(port)
     m.jog_dir, m.jog_target = 0, None

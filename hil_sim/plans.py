@@ -18,11 +18,19 @@ test_plans.py checks that both give the same replies and leave the same state.
 
 from __future__ import annotations
 
+import math
 import re
 from collections import deque
 from collections.abc import Callable
 
-from hil_sim.interpreter import _MOTOR_CMDS, HOST_DATA_ERRORS, CommandError, Interpreter, Port
+from hil_sim.interpreter import (
+    _MOTOR_CMDS,
+    HOST_DATA_ERRORS,
+    CommandError,
+    Interpreter,
+    Port,
+    open_loop,
+)
 from hil_sim.memory import MOTOR_BLOCK, REG_STATUS1
 from hil_sim.plc import VAR_LIMITS, PmacSyntaxError, Scanner
 from hil_sim.state import MAX_MOTORS, N_MOTORS, ST1_AMP_ENABLED, MDef, MotorMode
@@ -164,10 +172,10 @@ class _Compiler:
         if c == "O":
             self.i += 1
             k = self._take_slot()
-            return None if k is None else _motor_command(self.it, c, k)
+            return None if k is None else _open_loop(self.it, k)
         if c in "PVF" and after in _ENDS_LETTER:
             self.i += 1
-            return _motor_command(self.it, c, None)
+            return _motor_read(self.it, c)
         return None
 
     def _variable(self, letter: str) -> Step | None:
@@ -227,28 +235,39 @@ def _read_m(it: Interpreter, n: int) -> Step:
     return step
 
 
+def _slot_value(text: str) -> float:
+    """A slot's number as the interpreter reads it (``Scanner.number`` after an optional
+    minus): the slot is a plain decimal, which ``float`` reads to the same value."""
+    value = float(text)
+    if not math.isfinite(value):  # hundreds of digits
+        raise PmacSyntaxError(3, f"number {text} out of range")
+    return value
+
+
 def _write_p(it: Interpreter, n: int, k: int) -> Step:
-    set_var, value = it.set_var, it._value  # the interpreter's reading of the number
+    set_var = it.set_var
 
     def step(port: Port, values: list[str], out: list[str]) -> None:
-        set_var(port, "P", n, value(Scanner(values[k]), port))
+        set_var(port, "P", n, _slot_value(values[k]))
 
     return step
 
 
-def _motor_command(it: Interpreter, letter: str, k: int | None) -> Step:
-    """The interpreter's own handler of ``O{v}``, ``P``, ``V`` or ``F`` for the addressed motor,
-    so that a plan and the interpreter cannot differ in what a motor command does."""
-    handler = _MOTOR_CMDS[letter]
-    if k is None:
-        nothing = Scanner("")  # P, V and F read nothing after the letter
+def _motor_read(it: Interpreter, letter: str) -> Step:
+    """The interpreter's own handler of ``P``, ``V`` or ``F`` for the addressed motor, so that
+    a plan and the interpreter cannot differ in what a motor command does."""
+    handler, nothing = _MOTOR_CMDS[letter], Scanner("")  # they read nothing after the letter
 
-        def read(port: Port, values: list[str], out: list[str]) -> None:
-            handler(it, port, nothing, out)
+    def step(port: Port, values: list[str], out: list[str]) -> None:
+        handler(it, port, nothing, out)
 
-        return read
+    return step
 
-    def write(port: Port, values: list[str], out: list[str]) -> None:
-        handler(it, port, Scanner(values[k]), out)
 
-    return write
+def _open_loop(it: Interpreter, k: int) -> Step:
+    """``O{v}`` through the interpreter's own ``open_loop``, on the slot's value."""
+
+    def step(port: Port, values: list[str], out: list[str]) -> None:
+        open_loop(it, port, _slot_value(values[k]))
+
+    return step
