@@ -111,7 +111,7 @@ trajectory:                  # required
 
 loop:                        # required
   rate_hz: 1000.0       # Hz, (0, 10000]: control rate; lower it for links whose round trip exceeds the period; default 1000
-  spin_us: 200          # µs, < period: busy-wait this long before each deadline after sleeping; default 200
+  spin_us: 50           # µs, < period: busy-wait this long before each deadline after sleeping; default 200 (50 here: the emulator shares the loop's CPU, and its servo ticks cannot run while the loop spins)
   realtime:             # default: every key's default
     sched_fifo: false   # SCHED_FIFO when permitted (root or CAP_SYS_NICE); warned when refused; default false
     priority: 80        # 1..99; default 80

@@ -55,8 +55,9 @@ AHEAD_COST_SMOOTHING = 0.2
 #: Beside its host on one CPU, the host's turns, when servo ticks wait (see _host_turn_end):
 #: after a reply, while the host computes its next outputs (about 100-150 us) ...
 HOST_COMPUTE_S = 200e-6
-#: ... and before its next request, while it spins up to its deadline (loop.spin_us, 200 us).
-HOST_SPIN_S = 300e-6
+#: ... and before its next request, while it spins up to its deadline (loop.spin_us, 50 us in
+#: the dry-run configs): a tick begun then (about 50 us here) would still run at the deadline.
+HOST_SPIN_S = 100e-6
 _HOST_REQUESTS = frozenset({"udp", "tcp", "pty"})  # the endpoints a host cycle talks through
 
 

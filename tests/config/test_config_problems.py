@@ -155,7 +155,7 @@ EMULATOR_CASES = {
         {"trajectory.kind": "csv"},
         "trajectory.csv_path: expected a CSV file path for kind csv, got null"),
     "spin inside the period": (
-        {"loop.rate_hz": 5000.0},
+        {"loop.rate_hz": 5000.0, "loop.spin_us": 200},
         "loop.spin_us: expected less than the loop period (200 us), got 200"),
     "echo var differs": (
         {"safety.heartbeat_echo_var": 1000},

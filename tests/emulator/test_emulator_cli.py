@@ -109,3 +109,18 @@ def test_on_one_cpu_every_thread_runs_there_and_it_serves(tmp_path):
             assert u.recv(64) == b"1.947  \r\x06"
     finally:
         assert stop(proc)[0] == 0
+
+
+def test_its_serving_thread_wakes_with_no_timer_slack(tmp_path):
+    # The servo clock is the I/O thread's select timeout: with the default 50 us of slack its
+    # ticks ran about 70 us late, into the host's next request.
+    proc, _ends = start(tmp_path, "--udp", "127.0.0.1:0")
+    try:
+        tids = sorted(int(t) for t in os.listdir(f"/proc/{proc.pid}/task"))
+        # The main thread, and the serving one it started last (numpy's start earlier).
+        for tid in (proc.pid, tids[-1]):
+            with open(f"/proc/{tid}/timerslack_ns") as f:  # /proc/TID: that thread
+                assert int(f.read()) == 1
+        assert tids[-1] != proc.pid
+    finally:
+        assert stop(proc)[0] == 0

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import gc
 import os
+import threading
 
-from umac_ctrl.runtime.realtime import RealtimeOptions, apply_realtime
+from umac_ctrl.runtime.realtime import RealtimeOptions, apply_realtime, set_timer_slack
 
 
 def test_everything_is_applied_or_refused_and_restore_puts_it_back():
@@ -45,3 +46,17 @@ def test_invalid_cpu_is_refused():
     assert setup.report() == {"applied": [], "refused": [setup.refused[0]]}
     assert setup.refused[0].startswith("CPU affinity 4096")
     assert setup.cpu is None  # nothing pinned: nothing to keep the writer off
+
+
+def test_set_timer_slack_returns_the_old_slack_and_sets_the_new_one():
+    def run() -> list[int]:
+        old = set_timer_slack(7)
+        now = set_timer_slack(old)
+        return [old, now, set_timer_slack(old)]
+
+    got: list[list[int]] = []
+    thread = threading.Thread(target=lambda: got.append(run()))  # per thread: leave ours be
+    thread.start()
+    thread.join()
+    old, now, again = got[0]
+    assert now == 7 and again == old

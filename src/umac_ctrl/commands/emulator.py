@@ -9,6 +9,7 @@ faults at run time and reports the emulator's state. SIGTERM / SIGINT stop it cl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import os
@@ -20,6 +21,7 @@ from typing import TYPE_CHECKING
 
 from umac_ctrl.errors import UsageError
 from umac_ctrl.runtime.affinity import pin_process
+from umac_ctrl.runtime.realtime import set_timer_slack
 
 if TYPE_CHECKING:
     from umac_ctrl.config import Config
@@ -126,6 +128,11 @@ def run(args: argparse.Namespace) -> int:
             pin_process(os.getpid(), {args.cpu})
         except (OSError, ValueError) as exc:
             raise UsageError(f"--cpu: cannot run on CPU {args.cpu}: {exc}") from None
+    with contextlib.suppress(OSError):
+        # Its servo ticks stand in for a hardware interrupt: with the default 50 µs of timer
+        # slack every tick ran about 70 µs late, still due when the host's next request came,
+        # which then waited for it (docs/benchmarks.md). The serving threads inherit this.
+        set_timer_slack(1)
     q0, dq0 = _initial_state(cfg)
 
     stop = threading.Event()

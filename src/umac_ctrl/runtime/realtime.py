@@ -154,16 +154,28 @@ def _mlockall(setup: RealtimeSetup) -> None:
     setup._undo.append(libc.munlockall)
 
 
-def _timer_slack(setup: RealtimeSetup, slack_ns: int) -> None:
-    what = f"timer slack {slack_ns} ns"
+def set_timer_slack(slack_ns: int) -> int:
+    """The calling thread's timer slack (``PR_SET_TIMERSLACK``; threads it starts later
+    inherit it): how late the kernel may end its sleeps to batch wake-ups, 50 µs by default.
+    Returns the old slack; OSError if refused."""
     libc = _libc()
     libc.prctl.restype = ctypes.c_int
     old = libc.prctl(_PR_GET_TIMERSLACK, 0, 0, 0, 0)
     if old < 0 or libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0) != 0:
-        setup._refuse(what, os.strerror(ctypes.get_errno()))
+        err = ctypes.get_errno()
+        raise OSError(err, os.strerror(err))
+    return old
+
+
+def _timer_slack(setup: RealtimeSetup, slack_ns: int) -> None:
+    what = f"timer slack {slack_ns} ns"
+    try:
+        old = set_timer_slack(slack_ns)
+    except OSError as exc:
+        setup._refuse(what, exc.strerror)
         return
     setup.applied.append(what)
-    setup._undo.append(lambda: libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(old), 0, 0, 0))
+    setup._undo.append(lambda: set_timer_slack(old))
 
 
 def _time_slice(setup: RealtimeSetup, slice_us: int) -> None:
