@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -130,16 +131,34 @@ def test_sigterm_of_the_writer_finishes_the_file(tmp_path):
     assert log.complete and log.stop_reason == "log writer received SIGTERM"
 
 
+def _compressed_records_of_middle_chunk(data: bytes) -> tuple[int, int]:
+    """(start, end) of the compressed records of the chunk nearest the middle of an MCAP file.
+    Any byte elsewhere may be one the reader does not check (a message index between chunks,
+    a chunk's time range): a byte flipped at the middle of the file went unnoticed about one
+    time in forty."""
+    chunks, pos = [], 8  # past the magic
+    while pos < len(data) - 8:
+        opcode, length = struct.unpack_from("<BQ", data, pos)
+        if opcode == 0x06:  # Chunk: start and end time, sizes, CRC, compression, records
+            body = pos + 9
+            name_len = struct.unpack_from("<I", data, body + 28)[0]
+            records = body + 32 + name_len + 8
+            chunks.append((records, records + struct.unpack_from("<Q", data, records - 8)[0]))
+        pos += 9 + length
+    return min(chunks, key=lambda c: abs(c[0] - len(data) // 2))
+
+
 def test_a_damaged_chunk_ends_the_reading_there_and_keeps_what_came_before(tmp_path):
     path = tmp_path / "run.mcap"
     synthetic_run(path, 3000, queue_size=3100, chunk_size=65536)  # about 36 chunks
     whole = read_records(path)
     data = bytearray(path.read_bytes())
-    middle = len(data) // 2
-    data[middle] ^= 0xFF  # inside a chunk's compressed records: a bad frame or a bad CRC
+    start, end = _compressed_records_of_middle_chunk(bytes(data))
+    flipped = (start + end) // 2
+    data[flipped] ^= 0xFF  # inside a chunk's compressed records: a bad frame or a bad CRC
     path.write_bytes(bytes(data))
     damaged = read_records(path)
-    assert not damaged.complete and damaged.cut_at is not None and damaged.cut_at <= middle
+    assert not damaged.complete and damaged.cut_at is not None and damaged.cut_at <= flipped
     assert 0 < len(damaged.messages) < len(whole.messages)
     kept = len(damaged.messages)
     assert [m.data for m in damaged.messages] == [m.data for m in whole.messages[:kept]]
