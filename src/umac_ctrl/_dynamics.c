@@ -13,7 +13,7 @@
  * raises with its own message.
  *
  * side(params, q1, q2, phi, dq1, dq2, dphi) -> the 17 terms of side_terms, or None
- *   params: the bytes of umac_ctrl.mechanism.side_kernel_params(side), struct Side.
+ *   params: umac_ctrl.mechanism.side_kernel_values(side) packed as doubles, struct Side.
  * rhs(params, t, x, tau, t_in, dist) -> list of 12 floats, or None
  *   params: the bytes of hil_sim.plant.kernel_params(coefficients), N_PARAMS doubles in the
  *   order of struct Params; x: 12 floats [q, dq]; tau, dist: 6 floats; t_in: 2 floats.
@@ -44,12 +44,11 @@ typedef struct {
 
 #define N_PARAMS ((Py_ssize_t)(sizeof(Params) / sizeof(double)))
 
-/* Where the Python code would raise: 0 nowhere. */
-enum { OK = 0, DIV_ZERO, NO_POSE };
-
+/* *err is set where the Python code would raise (a division by zero, a square root of a
+ * negative number); the caller then hands over to it. */
 static double divide(double a, double b, int *err) {
     if (b == 0.0) {
-        *err = DIV_ZERO;
+        *err = 1;
         return 0.0;
     }
     return a / b;
@@ -68,7 +67,7 @@ static void side(const Side *p, double q1, double q2, double phi, double dq1, do
     double a = divide(l1 * l1 - l2 * l2 + d2, 2.0 * d2, err);
     double h2 = divide(l1 * l1, d2, err) - a * a;
     if (h2 < 0.0) {
-        *err = NO_POSE;
+        *err = 1;
         return;
     }
     double h = sqrt(h2);
@@ -211,27 +210,33 @@ static int floats(PyObject *seq, double *v, Py_ssize_t n, const char *what) {
     return 0;
 }
 
+/* The bytes of a packed parameter struct into out; -1 with TypeError if obj is not one. */
+static int params(PyObject *obj, void *out, size_t size, const char *packer) {
+    if (!PyBytes_Check(obj) || PyBytes_GET_SIZE(obj) != (Py_ssize_t)size) {
+        PyErr_Format(PyExc_TypeError, "params: expected the bytes of %s", packer);
+        return -1;
+    }
+    memcpy(out, PyBytes_AS_STRING(obj), size);
+    return 0;
+}
+
 static PyObject *py_rhs(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     (void)self;
     if (nargs != 6) {
         PyErr_SetString(PyExc_TypeError, "rhs(params, t, x, tau, t_in, dist)");
         return NULL;
     }
-    if (!PyBytes_Check(args[0]) || PyBytes_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(Params)) {
-        PyErr_SetString(PyExc_TypeError, "params: expected the bytes of kernel_params()");
-        return NULL;
-    }
     Params c;
-    memcpy(&c, PyBytes_AS_STRING(args[0]), sizeof c);
+    if (params(args[0], &c, sizeof c, "hil_sim.plant.kernel_params()")) return NULL;
     double t = PyFloat_AsDouble(args[1]);
     if (t == -1.0 && PyErr_Occurred()) return NULL;
     double x[12], tau[6], t_in[2], dist[6], out[12];
     if (floats(args[2], x, 12, "x") || floats(args[3], tau, 6, "tau")
         || floats(args[4], t_in, 2, "t_in") || floats(args[5], dist, 6, "dist"))
         return NULL;
-    int err = OK;
+    int err = 0;
     rhs(&c, t, x, tau, t_in, dist, out, &err);
-    if (err != OK) Py_RETURN_NONE;  /* the caller runs the Python code, which raises */
+    if (err) Py_RETURN_NONE;  /* the caller runs the Python code, which raises */
     PyObject *list = PyList_New(12);
     if (list == NULL) return NULL;
     for (int i = 0; i < 12; i++) {
@@ -251,21 +256,17 @@ static PyObject *py_side(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         PyErr_SetString(PyExc_TypeError, "side(params, q1, q2, phi, dq1, dq2, dphi)");
         return NULL;
     }
-    if (!PyBytes_Check(args[0]) || PyBytes_GET_SIZE(args[0]) != (Py_ssize_t)sizeof(Side)) {
-        PyErr_SetString(PyExc_TypeError, "params: expected the bytes of side_kernel_params()");
-        return NULL;
-    }
     Side p;
-    memcpy(&p, PyBytes_AS_STRING(args[0]), sizeof p);
+    if (params(args[0], &p, sizeof p, "umac_ctrl.mechanism.side_kernel_values()")) return NULL;
     double v[6];
     for (int i = 0; i < 6; i++) {
         v[i] = PyFloat_AsDouble(args[i + 1]);
         if (v[i] == -1.0 && PyErr_Occurred()) return NULL;
     }
     Terms s;
-    int err = OK;
+    int err = 0;
     side(&p, v[0], v[1], v[2], v[3], v[4], v[5], &s, &err);
-    if (err != OK) Py_RETURN_NONE;
+    if (err) Py_RETURN_NONE;
     return Py_BuildValue("(ddddddddddddddddd)", s.m11, s.m12, s.m13, s.m22, s.m23, s.m33, s.b1,
                          s.b2, s.b3, s.x, s.z, s.vx, s.vz, s.a11, s.a12, s.a21, s.a22);
 }

@@ -119,3 +119,7 @@ def test_wrong_arguments_raise_instead_of_reading_garbage(plant):
     with pytest.raises(TypeError):
         kernels.rhs(plant._params, 0.0, x, ["1"] * 6, [math.inf] * 2, [0.0] * 6)
     assert len(plant._params) == struct.calcsize("d") * kernels.N_PARAMS
+    with pytest.raises(TypeError, match="side_kernel_values"):
+        kernels.side(plant._params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # a whole plant's, not a side's
+    with pytest.raises(TypeError):
+        kernels.side(b"", 0.0, 0.0)
