@@ -83,11 +83,7 @@ class EthernetSession:
             data = data[:length]
         elif rtype != VR_UPLOAD:
             return ERR_FRAMING
-        try:
-            request = Request(req)
-        except ValueError:
-            return ERR_UNKNOWN
-        handler = _HANDLERS.get(request)
+        handler = _HANDLERS.get(req)  # IntEnum keys: the raw code finds its handler
         if handler is None:
             return ERR_UNKNOWN
         return handler(self, rtype, value, index, length, bytes(data))
@@ -107,6 +103,9 @@ class EthernetSession:
 
     def _run_text(self, data: bytes) -> bytes:
         text = data.rstrip(b"\x00").decode("latin-1")
+        if "\r" not in text and "\n" not in text:  # one line: the cycle's, every cycle
+            lines, error = self.core.run_line(self.port, text if text.strip() else "")
+            return self._framed(lines, error)
         out = bytearray()
         lines_in = [ln for ln in text.replace("\n", "\r").split("\r") if ln.strip()] or [""]
         for line in lines_in:

@@ -27,8 +27,12 @@ _STX = bytes([STX])
 
 def frame_reply(lines: list[str], error: int | None, i3: int, i6: int) -> bytes:
     """The bytes PMAC sends for one command line: its data lines, then ACK or the error."""
-    lead = _LF if i3 in (1, 3) else b""
-    out = b"".join(lead + line.encode("latin-1") + _CR for line in lines)
+    if not lines:
+        out = b""
+    elif i3 in (1, 3):
+        out = ("\n" + "\r\n".join(lines) + "\r").encode("latin-1")
+    else:
+        out = ("\r".join(lines) + "\r").encode("latin-1")  # one encode for the whole reply
     if error is not None:
         return out + frame_error(error, i6)
     if i3 == 1:
@@ -55,12 +59,14 @@ def frame_unsolicited(text: str, i64: int) -> bytes:
 def format_value(value: float) -> str:
     """A number as PMAC prints it: integers without a point, otherwise up to 12 digits
     (an exponent only for magnitudes of 1e15 and more)."""
-    if not math.isfinite(value):
+    if -1e15 < value < 1e15:  # false for NaN and infinities
+        whole = int(value)
+        if whole == value:
+            return str(whole)
+    elif not math.isfinite(value):
         # A PMAC register cannot hold NaN or inf; a host's own P1=1/0 is refused earlier,
         # so this only shows a broken plant — say so rather than print a plausible number.
         return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if value == int(value) and abs(value) < 1e15:
-        return str(int(value))
     text = format(value, ".12g")
     if "e" in text and abs(value) < 1.0:
         text = f"{value:.12f}".rstrip("0").rstrip(".")  # small values in fixed point

@@ -371,9 +371,10 @@ class Interpreter:
         return self.state.motor(port.motor)
 
     def _not_running(self, port: Port) -> None:
-        cs = self.state.motor_cs(port.motor)
-        if cs is not None and cs.running:
-            raise CommandError(1)
+        # A motor is in one coordinate system at most: refused if that one runs a program.
+        for cs in self.state.cs.values():
+            if cs.runner is not None and port.motor in cs.axes:
+                raise CommandError(1)
 
 
 def _parse_mdef(sc: Scanner) -> MDef:
