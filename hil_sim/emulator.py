@@ -149,9 +149,13 @@ class Emulator:
         """One Ethernet request packet in, the raw reply bytes out (the default session)."""
         return self.handle_on(self._default_session, packet)
 
-    def handle_on(self, session: EthernetSession, packet: bytes) -> bytes:
+    def handle_on(self, session: EthernetSession, packet: bytes,
+                  arrived: float | None = None) -> bytes:
+        """One Ethernet request packet on ``session``, answered from the servo state at
+        ``arrived`` (``time.monotonic()``; default now): the ticks due by then run first, any
+        due since wait for the next call (hil_sim.stamps)."""
         with self.lock:  # _now(), written out: this is every cycle's path
-            self._run_due()
+            self._run_due(arrived)
             return session.handle(packet)
 
     def serial_feed(self, data: bytes, session: SerialSession | None = None) -> bytes:
@@ -279,11 +283,12 @@ class Emulator:
             self._run_due()
             yield
 
-    def _run_due(self) -> None:
+    def _run_due(self, until: float | None = None) -> None:
+        """Run the ticks due by ``until`` (``time.monotonic()``; default now)."""
         c = self._clock
         if c is None:
             return
-        due = int((time.monotonic() - c.t0) / c.period) - c.done
+        due = int(((time.monotonic() if until is None else until) - c.t0) / c.period) - c.done
         if due <= 0:
             return
         catchup = MAX_CATCHUP + (round(IDLE_CATCHUP_S / c.period) if c.idle else 0)

@@ -47,6 +47,7 @@ from hil_sim.emulator import Emulator
 from hil_sim.ethernet import ERR_FRAMING, EthernetSession, FramingError, request_size
 from hil_sim.faults import FaultConfig, FaultConfigError, FaultInjector
 from hil_sim.rhythm import POLL_LEAD_S, POLL_TAIL_S, RequestRhythm
+from hil_sim.stamps import ANCILLARY_SIZE, arrival, enable
 
 MAX_UDP_PEERS = 64
 MAX_CONTROL_LINE = 65536
@@ -162,6 +163,7 @@ class EmulatorServer:
         self._sockets.append(sock)
         sock.bind(address)
         sock.setblocking(False)
+        enable(sock)
         self._sel.register(sock, selectors.EVENT_READ, ("udp", None))
         self.endpoints["udp"] = _endpoint_text(sock)
         return sock
@@ -318,18 +320,20 @@ class EmulatorServer:
             return
         client.settimeout(2.0)  # a host that stops reading cannot stall the loop for long
         client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        enable(client)
         conn = _TcpConn(client, self.emulator.ethernet_session())
         self._tcp_conns[client.fileno()] = conn
         self._sel.register(client, selectors.EVENT_READ, ("tcp", conn))
 
     def _on_tcp(self, sock: socket.socket, conn: _TcpConn) -> None:
         try:
-            data = sock.recv(65536)
+            data, ancdata, _flags, _addr = sock.recvmsg(65536, ANCILLARY_SIZE)
         except OSError:
             data = b""
         if not data:
             self._drop_tcp(conn)
             return
+        arrived = arrival(ancdata)
         conn.buffer += data
         while not conn.closing:
             try:
@@ -343,7 +347,7 @@ class EmulatorServer:
                 return
             packet = bytes(conn.buffer[:size])
             del conn.buffer[:size]
-            reply = self.emulator.handle_on(conn.session, packet)
+            reply = self.emulator.handle_on(conn.session, packet, arrived)
             out = self.injector.apply(reply, conn.link)
             if out.close:
                 conn.closing = True
@@ -374,7 +378,7 @@ class EmulatorServer:
     # ------------------------------------------------------------------ UDP
     def _on_udp(self, sock: socket.socket, _conn: Any) -> None:
         try:
-            packet, addr = sock.recvfrom(65536)
+            packet, ancdata, _flags, addr = sock.recvmsg(65536, ANCILLARY_SIZE)
         except OSError:
             return
         peer = self._udp_peers.get(addr)
@@ -383,7 +387,7 @@ class EmulatorServer:
                 self._udp_peers.pop(next(iter(self._udp_peers)))
             peer = self._udp_peers[addr] = (self.emulator.ethernet_session(), {})
         session, link = peer
-        reply = self.emulator.handle_on(session, packet)
+        reply = self.emulator.handle_on(session, packet, arrival(ancdata))
         out = self.injector.apply(reply, link)
 
         def send(o: Any = out) -> None:
