@@ -350,6 +350,22 @@ class ReplyAssembler:
         return int(m.group(1))
 
 
+_PLAIN = b"0123456789+-.\r"  # deleted, they leave nothing of a reply of plain numbers
+_ACK_BYTE = bytes([ACK])
+
+
+def plain_lines(data: bytes) -> list[str] | None:
+    """The data lines of ``data`` if it is one whole reply of CR-terminated plain decimals and
+    the closing ACK (I3 = 2), as the control cycle's usually is; else None. On such bytes
+    ``ReplyAssembler`` gives the same lines, by a longer way."""
+    if data[-1:] != _ACK_BYTE or data[:-1].translate(None, _PLAIN):
+        return None
+    lines = data[:-1].decode("ascii").split("\r")
+    if lines.pop():  # the last line had no CR
+        return None
+    return lines
+
+
 def _ascii(data: bytes | bytearray, command: str) -> str:
     if data.translate(None, _PRINTABLE):
         raise PmacProtocolError(f"non-printable bytes in reply to {command!r}: {bytes(data)!r}")

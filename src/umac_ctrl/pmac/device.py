@@ -131,8 +131,7 @@ class Pmac:
         re-sent (it writes). A late duplicate of an earlier cycle's reply is skipped; a reply
         that is still not this cycle's raises PmacProtocolError ("stale reply")."""
         line = xch.encode(outputs_pct, heartbeat)
-        reply = self.transport.query(line, expect_lines=xch.expect_lines, accept=xch.is_current)
-        return xch.decode(reply.lines, heartbeat)
+        return xch.decode(self.transport.cycle(line, xch.expect_lines, xch.is_current), heartbeat)
 
     # -- programs ------------------------------------------------------------------------------
     def list_program(self, kind: str, n: int) -> list[str]:

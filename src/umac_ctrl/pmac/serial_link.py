@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import serial
 
-from umac_ctrl.pmac.codec import DEFAULT_FRAMING, Framing, Reply
+from umac_ctrl.pmac.codec import DEFAULT_FRAMING, Framing, Reply, ReplyAssembler
 from umac_ctrl.pmac.errors import PmacCommError, PmacProtocolError, PmacTimeout
 from umac_ctrl.pmac.transport import Transport
 from umac_ctrl.pmac.wire import CR, Ctrl
@@ -52,19 +52,15 @@ class SerialTransport(Transport):
         return f"serial://{self.port}"
 
     # -- protocol family: raw text ------------------------------------------------------------
-    def _line_request(self, data: bytes, line: str, expect_lines: int | None,
-                      accept: Callable[[list[str]], bool] | None) -> Reply:
-        return self._text(data + _CR, line, expect_lines, accept)
+    def _line_packet(self, data: bytes) -> bytes:
+        return data + _CR
 
     def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
-        return self._text(bytes([char]), name, expect_lines)  # control characters take no CR
+        # Control characters take no CR.
+        return self._text_request(bytes([char]), name, expect_lines)
 
-    def _text(self, data: bytes, command: str, expect_lines: int | None,
-              accept: Callable[[list[str]], bool] | None = None) -> Reply:
-        asm = self._assembler
-        asm.reset(expect_lines)
-        deadline = self._deadline()
-        self._exchange(data, asm, deadline)
+    def _text_reply(self, asm: ReplyAssembler, command: str, expect_lines: int | None,
+                    accept: Callable[[list[str]], bool] | None, deadline: float) -> Reply:
         reply = asm.finish(command)
         while accept is not None and not accept(reply.lines):
             self._skip_stale(asm, expect_lines, deadline)

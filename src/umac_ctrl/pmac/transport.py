@@ -23,6 +23,13 @@ Collector = ReplyAssembler | FixedReply
 _READREADY_POLL_S = 0.0005
 
 
+def _line_data(line: str) -> bytes:
+    data = line.encode("ascii")
+    if len(data) > MAX_REQUEST_DATA:
+        raise ValueError(f"command line is {len(data)} bytes, at most {MAX_REQUEST_DATA}")
+    return data
+
+
 @dataclass(slots=True)
 class Counters:
     """Per-transport statistics: ``exchanges`` (request/reply rounds callers asked for, one
@@ -68,7 +75,7 @@ class Transport(ABC):
         self.timeout_s = float(timeout_s)
         self.retries = int(retries)
         self.counters = Counters()
-        self._assembler = ReplyAssembler(framing)
+        self.framing = framing
         self._closed = False
 
     # -- framing --------------------------------------------------------------------------
@@ -80,6 +87,8 @@ class Transport(ABC):
     @framing.setter
     def framing(self, value: Framing) -> None:
         self._assembler = ReplyAssembler(value)
+        # Only with ACK after the data (I3=2) is a whole reply recognisable in one read.
+        self._plain_acked = value.i3 == 2
 
     # -- public requests ------------------------------------------------------------------
     def query(self, line: str, *, expect_lines: int | None = None, idempotent: bool = False,
@@ -90,11 +99,36 @@ class Transport(ABC):
         cycle's heartbeat read-back): a complete reply it rejects is dropped and reading goes
         on until the request's deadline.
         """
-        data = line.encode("ascii")
-        if len(data) > MAX_REQUEST_DATA:
-            raise ValueError(f"command line is {len(data)} bytes, at most {MAX_REQUEST_DATA}")
+        data = _line_data(line)
         return self._run(lambda: self._line_request(data, line, expect_lines, accept),
                          idempotent)
+
+    def cycle(self, line: str, expect_lines: int, accept: Callable[[list[str]], bool]) -> list[str]:
+        """``query`` for the control cycle's line, returning its reply's data lines: the same
+        request, counters, failure handling and recovery, never re-sent (it writes). Its
+        usual reply, plain numbers and the ACK in one read, is split at once
+        (``codec.plain_lines``) instead of going through the assembler's layers; any other
+        reply is read on and parsed exactly as ``query`` does."""
+        data = _line_data(line)
+        if self._closed:
+            raise PmacCommError("transport is closed")
+        self.counters.exchanges += 1
+        try:
+            if not self._plain_acked:
+                return self._line_request(data, line, expect_lines, accept).lines
+            deadline = self._deadline()
+            self._send(self._line_packet(data), deadline)
+            first = self._recv_raw(deadline)
+            lines = codec.plain_lines(first)
+            if lines is not None and len(lines) == expect_lines and accept(lines):
+                return lines
+            asm = self._assembler
+            asm.reset(expect_lines)
+            self._receive(asm, deadline, first)
+            return self._text_reply(asm, line, expect_lines, accept, deadline).lines
+        except PmacCommError as exc:
+            self._failed(exc)
+            raise
 
     def control(self, char: int, *, expect_lines: int | None = None,
                 idempotent: bool = False) -> Reply:
@@ -136,18 +170,21 @@ class Transport(ABC):
             try:
                 return attempt()
             except PmacCommError as exc:
-                self.counters.errors += 1
-                if isinstance(exc, PmacTimeout):
-                    self.counters.timeouts += 1
-                # Every failure but a clean ERR reply may leave a late reply or a broken link
-                # behind; recover before anything else is sent, so that a late reply can never
-                # be taken for the next one.
-                if not isinstance(exc, PmacError):
-                    self._recover()
+                self._failed(exc)
                 if n + 1 >= tries or not isinstance(exc, PmacTimeout):
                     raise
                 self.counters.retries += 1
         raise AssertionError("unreachable")
+
+    def _failed(self, exc: PmacCommError) -> None:
+        self.counters.errors += 1
+        if isinstance(exc, PmacTimeout):
+            self.counters.timeouts += 1
+        # Every failure but a clean ERR reply may leave a late reply or a broken link behind;
+        # recover before anything else is sent, so that a late reply can never be taken for
+        # the next one.
+        if not isinstance(exc, PmacError):
+            self._recover()
 
     def _recover(self) -> None:
         self.counters.resyncs += 1
@@ -169,10 +206,14 @@ class Transport(ABC):
 
     def _exchange(self, packet: bytes, collector: Collector, deadline: float) -> None:
         """Send one packet or line and read until ``collector`` completes or its packet ends."""
+        self._send(packet, deadline)
+        self._receive(collector, deadline)
+
+    def _send(self, packet: bytes, deadline: float) -> None:
+        """Send one packet or line, after dropping whatever stale input waits."""
         self._discard_stale()
         self.counters.requests += 1
         self._send_raw(packet, deadline)
-        self._receive(collector, deadline)
 
     def _receive(self, collector: Collector, deadline: float, pending: bytes = b"") -> None:
         """Read until ``collector`` completes or its packet ends; ``pending`` is fed first."""
@@ -207,11 +248,28 @@ class Transport(ABC):
         n = self._discard_input()
         self.counters.discarded_bytes += n
 
-    # -- per protocol family ----------------------------------------------------------------
-    @abstractmethod
     def _line_request(self, data: bytes, line: str, expect_lines: int | None,
                       accept: Callable[[list[str]], bool] | None) -> Reply:
         """Send a command line, return its parsed reply (the first one ``accept`` takes)."""
+        return self._text_request(self._line_packet(data), line, expect_lines, accept)
+
+    def _text_request(self, packet: bytes, command: str, expect_lines: int | None,
+                      accept: Callable[[list[str]], bool] | None = None) -> Reply:
+        asm = self._assembler
+        asm.reset(expect_lines)
+        deadline = self._deadline()
+        self._exchange(packet, asm, deadline)
+        return self._text_reply(asm, command, expect_lines, accept, deadline)
+
+    # -- per protocol family ----------------------------------------------------------------
+    @abstractmethod
+    def _line_packet(self, data: bytes) -> bytes:
+        """What goes on the wire for a command line's ``data``."""
+
+    @abstractmethod
+    def _text_reply(self, asm: ReplyAssembler, command: str, expect_lines: int | None,
+                    accept: Callable[[list[str]], bool] | None, deadline: float) -> Reply:
+        """Read on until ``asm`` holds a complete reply ``accept`` takes, and parse it."""
 
     @abstractmethod
     def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
@@ -253,19 +311,14 @@ class EthernetTransport(Transport):
     can_write_buffer = True
     packet_size = MAX_REPLY_PACKET
 
-    def _line_request(self, data: bytes, line: str, expect_lines: int | None,
-                      accept: Callable[[list[str]], bool] | None) -> Reply:
-        return self._text_request(codec.encode_getresponse(data), line, expect_lines, accept)
+    def _line_packet(self, data: bytes) -> bytes:
+        return codec.encode_getresponse(data)
 
     def _control_request(self, char: int, name: str, expect_lines: int | None) -> Reply:
         return self._text_request(codec.encode_ctrl_response(char), name, expect_lines)
 
-    def _text_request(self, packet: bytes, command: str, expect_lines: int | None,
-                      accept: Callable[[list[str]], bool] | None = None) -> Reply:
-        asm = self._assembler
-        asm.reset(expect_lines)
-        deadline = self._deadline()
-        self._exchange(packet, asm, deadline)
+    def _text_reply(self, asm: ReplyAssembler, command: str, expect_lines: int | None,
+                    accept: Callable[[list[str]], bool] | None, deadline: float) -> Reply:
         while True:
             while not asm.complete:
                 # The packet ended unterminated: the rest waits in the controller.
