@@ -52,6 +52,7 @@ from hil_sim.stamps import ANCILLARY_SIZE, arrival, enable
 MAX_UDP_PEERS = 64
 MAX_CONTROL_LINE = 65536
 IDLE_POLL_S = 0.02  # how often program output (SEND) is pushed to the serial port
+TCP_SEND_STALL_S = 2.0  # how long a TCP host that stops reading may hold up the others
 AHEAD_COST_SMOOTHING = 0.2
 #: Beside its host on one CPU, the host's turns, when servo ticks wait (see _host_turn_end):
 #: after a reply, while the host computes its next outputs (about 100-150 us) ...
@@ -318,7 +319,9 @@ class EmulatorServer:
             client, _addr = sock.accept()
         except OSError:
             return
-        client.settimeout(2.0)  # a host that stops reading cannot stall the loop for long
+        # Non-blocking: the selector says when to read, and a reply is sent whole at once
+        # (_send_tcp) without the poll a socket time-out puts before every call.
+        client.setblocking(False)
         client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         enable(client)
         conn = _TcpConn(client, self.emulator.ethernet_session())
@@ -360,10 +363,20 @@ class EmulatorServer:
             self._drop_tcp(conn)
 
     def _send_tcp(self, conn: _TcpConn, data: bytes) -> None:
-        if conn.sock.fileno() < 0:
+        sock = conn.sock
+        if sock.fileno() < 0:
             return
         try:
-            conn.sock.sendall(data)
+            try:
+                sent = sock.send(data)
+            except BlockingIOError:
+                sent = 0
+            if sent < len(data):
+                # A host that does not read its replies: wait for room, but not for long,
+                # as every other host waits too.
+                sock.settimeout(TCP_SEND_STALL_S)
+                sock.sendall(data[sent:])
+                sock.setblocking(False)
         except OSError:
             self._drop_tcp(conn)
 

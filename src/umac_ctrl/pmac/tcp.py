@@ -19,6 +19,10 @@ class TcpTransport(EthernetTransport):
     Resynchronisation after a failure is a reconnect followed by FLUSH: a late reply to the
     failed request is then on a closed connection and cannot be read as a later one's. A lost
     connection is re-opened by the next request.
+
+    The socket is non-blocking and waits in ``poll`` against the request's deadline: a Python
+    socket time-out would cost three more system calls per exchange (``settimeout``'s ioctl
+    before the send and the receive, and a poll before the send).
     """
 
     def __init__(self, host: str, port: int, *, timeout_s: float, retries: int = 0,
@@ -37,9 +41,12 @@ class TcpTransport(EthernetTransport):
             why = exc.strerror or exc
             raise PmacCommError(f"cannot connect to {self._where()}: {why}") from exc
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.setblocking(False)
         self._sock = sock
         self._poll = select.poll()
         self._poll.register(sock, select.POLLIN)
+        self._poll_out = select.poll()
+        self._poll_out.register(sock, select.POLLOUT)
         return sock
 
     def _where(self) -> str:
@@ -52,31 +59,39 @@ class TcpTransport(EthernetTransport):
 
     def _send_raw(self, data: bytes, deadline: float) -> None:
         sock = self._sock or self._connect()
-        try:
-            sock.settimeout(max(deadline - time.monotonic(), 1e-6))
-            sock.sendall(data)
-        except TimeoutError as exc:
-            self._drop()
-            raise PmacTimeout(f"send to {self._where()} timed out") from exc
-        except OSError as exc:
-            self._drop()
-            raise PmacCommError(f"send to {self._where()} failed: {exc}") from exc
+        view = memoryview(data)
+        while True:
+            try:
+                view = view[sock.send(view):]
+            except BlockingIOError:
+                pass  # the send buffer is full: wait below
+            except OSError as exc:
+                self._drop()
+                raise PmacCommError(f"send to {self._where()} failed: {exc}") from exc
+            if not view:
+                return
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not self._poll_out.poll(remaining * 1e3):
+                self._drop()  # part of a request may be on the wire: the stream is lost
+                raise PmacTimeout(f"send to {self._where()} timed out")
 
     def _recv_raw(self, deadline: float) -> bytes:
         sock = self._sock
         if sock is None:
             raise PmacCommError(f"not connected to {self._where()}")
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s")
-        try:
-            sock.settimeout(remaining)
-            data = sock.recv(_RECV_SIZE)
-        except TimeoutError as exc:
-            raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s") from exc
-        except OSError as exc:
-            self._drop()
-            raise PmacCommError(f"receive from {self._where()} failed: {exc}") from exc
+        while True:
+            remaining = deadline - time.monotonic()
+            # poll() takes milliseconds and rounds up: it never returns before the deadline.
+            if remaining <= 0 or not self._poll.poll(remaining * 1e3):
+                raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s")
+            try:
+                data = sock.recv(_RECV_SIZE)
+                break
+            except BlockingIOError:
+                continue
+            except OSError as exc:
+                self._drop()
+                raise PmacCommError(f"receive from {self._where()} failed: {exc}") from exc
         if not data:
             self._drop()
             raise PmacCommError(f"{self._where()} closed the connection")

@@ -21,6 +21,9 @@ class UdpTransport(EthernetTransport):
     before FLUSH. A reply that arrives late for a timed-out request is then addressed to a
     closed port and dropped by the kernel: it can never be taken for the current reply. Only
     idempotent reads are re-sent (``retries`` times, normally once); writes never are.
+
+    The socket is non-blocking and waits in ``poll``: a Python socket time-out would cost two
+    more system calls per exchange (``settimeout``'s ioctl, and a poll before each send).
     """
 
     datagram = True
@@ -39,6 +42,7 @@ class UdpTransport(EthernetTransport):
             raise PmacCommError(f"cannot open a UDP socket: {exc}") from exc
         try:
             sock.connect(self.address)
+            sock.setblocking(False)
         except OSError as exc:
             sock.close()
             raise PmacCommError(f"cannot reach {self._where()}: {exc.strerror or exc}") from exc
@@ -52,20 +56,22 @@ class UdpTransport(EthernetTransport):
     def _send_raw(self, data: bytes, deadline: float) -> None:
         try:
             self._sock.send(data)
-        except OSError as exc:  # e.g. ICMP port unreachable reported on a connected socket
+        except OSError as exc:  # e.g. ICMP port unreachable reported on a connected socket;
+            # a full send buffer (EAGAIN) too: a datagram is sent whole or not at all.
             raise PmacCommError(f"send to {self._where()} failed: {exc}") from exc
 
     def _recv_raw(self, deadline: float) -> bytes:
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s")
-        try:
-            self._sock.settimeout(remaining)
-            return self._sock.recv(_RECV_SIZE)
-        except TimeoutError as exc:
-            raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s") from exc
-        except OSError as exc:
-            raise PmacCommError(f"receive from {self._where()} failed: {exc}") from exc
+        while True:
+            remaining = deadline - time.monotonic()
+            # poll() takes milliseconds and rounds up: it never returns before the deadline.
+            if remaining <= 0 or not self._poll.poll(remaining * 1e3):
+                raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s")
+            try:
+                return self._sock.recv(_RECV_SIZE)
+            except BlockingIOError:
+                continue  # readable but nothing to read (a datagram dropped after poll)
+            except OSError as exc:
+                raise PmacCommError(f"receive from {self._where()} failed: {exc}") from exc
 
     def _discard_input(self) -> int:
         # poll() answers "anything pending?" without the cost of a failing non-blocking recv.

@@ -1,0 +1,57 @@
+"""The Ethernet back-ends wait in poll() on non-blocking sockets: a send that cannot finish by
+the deadline is a timeout that drops the connection, and a reply that never comes is a timeout
+at the deadline (real loopback sockets)."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+from umac_ctrl.pmac.errors import PmacTimeout
+from umac_ctrl.pmac.tcp import TcpTransport
+from umac_ctrl.pmac.udp import UdpTransport
+
+
+@pytest.fixture
+def deaf_server():
+    """A TCP server that accepts one connection and never reads from it."""
+    server = socket.create_server(("127.0.0.1", 0))
+    yield server
+    server.close()
+
+
+def test_a_tcp_send_that_cannot_finish_times_out_and_drops_the_connection(deaf_server):
+    t = TcpTransport("127.0.0.1", deaf_server.getsockname()[1], timeout_s=1.0)
+    conn, _ = deaf_server.accept()
+    try:
+        start = time.monotonic()
+        with pytest.raises(PmacTimeout, match=r"send to tcp://127\.0\.0\.1:\d+ timed out"):
+            # Far more than both sockets' buffers hold: the send must wait, then give up.
+            t._send_raw(b"x" * (64 << 20), start + 0.2)
+        assert time.monotonic() - start >= 0.2  # not before the deadline
+        assert t._sock is None  # part of a request is on the wire: that stream is lost
+    finally:
+        conn.close()
+        t.close()
+
+
+@pytest.mark.parametrize("kind", ["udp", "tcp"])
+def test_no_reply_times_out_at_the_deadline(kind, deaf_server):
+    if kind == "udp":
+        mute = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        mute.bind(("127.0.0.1", 0))
+        t = UdpTransport("127.0.0.1", mute.getsockname()[1], timeout_s=0.15)
+    else:
+        mute = None
+        t = TcpTransport("127.0.0.1", deaf_server.getsockname()[1], timeout_s=0.15)
+    try:
+        start = time.monotonic()
+        with pytest.raises(PmacTimeout, match="no reply"):
+            t._recv_raw(start + 0.15)
+        assert time.monotonic() - start >= 0.15
+    finally:
+        t.close()
+        if mute is not None:
+            mute.close()
