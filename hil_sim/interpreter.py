@@ -26,7 +26,7 @@ from hil_sim.plc import (
     parse_int_list,
     parse_statements,
 )
-from hil_sim.servo import close_loop, kill
+from hil_sim.servo import clamp_pct, close_loop, kill
 from hil_sim.state import (
     MAX_MOTORS,
     N_CS,
@@ -52,6 +52,7 @@ DATE = "01/06/2014"
 
 
 HOST_DATA_ERRORS = (ArithmeticError, ValueError, IndexError, KeyError)
+_OPEN_LOOP = MotorMode.OPEN_LOOP  # a module global: an Enum member's lookup costs 0.1 us
 
 
 class CommandError(Exception):
@@ -573,9 +574,9 @@ def open_loop(it: Interpreter, port: Port, value: float) -> None:
     it._not_running(port)
     m = it._motor(port)
     m.jog_dir, m.jog_target = 0, None
-    m.mode = MotorMode.OPEN_LOOP
+    m.mode = _OPEN_LOOP
     m.cmd_vel = m.cmd_acc = 0.0
-    m.open_loop_pct = max(-100.0, min(100.0, value))
+    m.open_loop_pct = clamp_pct(value)
 
 
 def _m_kill(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:

@@ -239,11 +239,17 @@ class WiredPlant:
             self.brake_at[joint] += float(delta)
 
 
+def clamp_pct(value: float) -> float:
+    """``value`` limited to ±100 % (what max(-100, min(100, value)) gives for a number, in
+    two comparisons instead of two calls: this runs for every motor at every tick)."""
+    return -100.0 if value < -100.0 else (100.0 if value > 100.0 else value)
+
+
 def held_output(m: Motor) -> float | None:
     """Motor ``m``'s output for the next tick when the tick does not compute it: 0 % killed,
     its #nO value (limited to ±100 %) in open loop; None in closed loop (the PID's)."""
     if m.mode is _OPEN:
-        return max(-100.0, min(100.0, m.open_loop_pct))
+        return clamp_pct(m.open_loop_pct)
     return None if m.mode is _CLOSED else 0.0
 
 
