@@ -90,15 +90,15 @@ def test_cycle_exchange(pmac, emu):
     emu.set_var("P", 1001, 41)
     out = np.array([1.5, -2.0, 0.0, 0.25, 0.0, -0.5])
     reading = pmac.exchange(xch, out, 42)
-    assert not reading.amp_enabled.any()  # read before this line's #nO: all still killed
+    assert not any(reading.amp_enabled)  # read before this line's #nO: all still killed
     assert emu.get_var("P", 1000) == 42
     assert reading.echo == 41
     assert list(reading.pos_counts) == [emu.motor(n)["counts"] for n in MOTORS]
     emu.advance_ticks(1)
     assert [emu.motor(n)["output_pct"] for n in MOTORS] == pytest.approx(out.tolist())
-    assert pmac.exchange(xch, out, 43).amp_enabled.all()
+    assert all(pmac.exchange(xch, out, 43).amp_enabled)
     emu.command("#2K")  # a kill on the controller's side between two cycles
-    assert pmac.exchange(xch, out, 44).amp_enabled.tolist() == [n != 2 for n in MOTORS]
+    assert pmac.exchange(xch, out, 44).amp_enabled == [n != 2 for n in MOTORS]
 
 
 def test_download_and_verify_the_firmware_programs(pmac, emu):

@@ -55,8 +55,8 @@ def test_exponents_and_plain_forms_decode_alike(line: str) -> None:
     xch = CycleExchange(MOTORS, 1000, 1001)
     lines = ["1"] * 3 + [line] * 6 + ["4", "5"]
     reading = xch.decode(lines, 5)
-    assert reading.pos_counts.tolist() == [float(line)] * 3
-    assert reading.vel_counts.tolist() == [float(line)] * 3 and reading.echo == 4
+    assert reading.pos_counts == [float(line)] * 3
+    assert reading.vel_counts == [float(line)] * 3 and reading.echo == 4
 
 
 @pytest.mark.parametrize("amps", [["1", "1", "1"], ["1.0", "1", "+1"], ["0", "1", "1"],
@@ -65,8 +65,8 @@ def test_amplifier_bits_in_any_spelling(amps: list[str]) -> None:
     xch = CycleExchange(MOTORS, 1000, 1001)
     xch.decode(["0"] * 3 + ["2"] * 8, 2)  # a reading with every amplifier off first
     reading = xch.decode([*amps, "7", "8", "9", "0", "0", "0", "4", "5"], 5)
-    assert reading.amp_enabled.tolist() == [float(a) == 1.0 for a in amps]
-    assert reading.pos_counts.tolist() == [7.0, 8.0, 9.0] and reading.echo == 4
+    assert reading.amp_enabled == [float(a) == 1.0 for a in amps]
+    assert reading.pos_counts == [7.0, 8.0, 9.0] and reading.echo == 4
 
 
 @pytest.mark.parametrize("amps", [["2", "1", "1"], ["1", "1", "0.5"]])
@@ -75,4 +75,4 @@ def test_a_bad_amplifier_bit_leaves_the_reading(amps: list[str]) -> None:
     xch.decode(["1"] * 3 + ["2"] * 8, 2)
     with pytest.raises(PmacCommError, match="neither 0 nor 1"):
         xch.decode([*amps, "7", "8", "9", "0", "0", "0", "4", "5"], 5)
-    assert xch.reading.amp_enabled.all() and xch.reading.pos_counts.tolist() == [2.0] * 3
+    assert all(xch.reading.amp_enabled) and xch.reading.pos_counts == [2.0] * 3

@@ -92,8 +92,8 @@ def test_cycle_line_and_parse():
         "M139 M239 #1O1.2500#2O-100.0000 P1000=9 #1P#2P #1V#2V P1001 P1000"
     assert xch.expect_lines == 8
     r = xch.decode(["1", "0", "10.5", "-20", "0.25", "-1e-3", "8", "9"], 9)
-    assert r.pos_counts.tolist() == [10.5, -20.0] and r.vel_counts.tolist() == [0.25, -0.001]
-    assert r.amp_enabled.dtype == bool and r.amp_enabled.tolist() == [True, False]
+    assert r.pos_counts == [10.5, -20.0] and r.vel_counts == [0.25, -0.001]
+    assert all(type(a) is bool for a in r.amp_enabled) and r.amp_enabled == [True, False]
     assert r.echo == 8
 
 
@@ -128,7 +128,7 @@ def test_cycle_refuses_bad_replies(lines):
     with pytest.raises(PmacProtocolError):
         xch.decode(lines, 9)
     r = xch.reading  # a refused reply leaves the last good reading as it was
-    assert r.pos_counts.tolist() == [10.5, -20.0] and r.amp_enabled.all() and r.echo == 8
+    assert r.pos_counts == [10.5, -20.0] and all(r.amp_enabled) and r.echo == 8
 
 
 @pytest.mark.timeout(10)

@@ -66,9 +66,9 @@ def test_exchange_is_one_round_trip(pmac, mini):
     before = (c.requests, c.exchanges)
     r = pmac.exchange(xch, np.array([1.0, -2.0, 3.5, 0.0, 100.0, -100.0]), 42)
     assert (c.requests, c.exchanges) == (before[0] + 1, before[1] + 1)
-    assert r.pos_counts.tolist() == [1000.5 * 1 + 0, 2000.5, 3000.5, 4000.5, 5000.5, 6000.5]
-    assert r.vel_counts.tolist() == [-0.25 * m for m in MOTORS]
-    assert r.amp_enabled.tolist() == [True] * 6
+    assert r.pos_counts == [1000.5 * 1 + 0, 2000.5, 3000.5, 4000.5, 5000.5, 6000.5]
+    assert r.vel_counts == [-0.25 * m for m in MOTORS]
+    assert r.amp_enabled == [True] * 6
     assert r.echo == 41 and mini.p[1000] == 42
     assert mini.outputs == {1: 1.0, 2: -2.0, 3: 3.5, 4: 0.0, 5: 100.0, 6: -100.0}
     assert r is xch.reading  # filled in place
@@ -79,7 +79,7 @@ def test_a_controller_side_kill_is_seen_although_the_line_re_enables(pmac, mini)
     pmac.exchange(xch, np.zeros(6), 1)
     mini.killed.add(3)  # e.g. the watchdog PLC's CMD^K between two cycles
     r = pmac.exchange(xch, np.zeros(6), 2)
-    assert r.amp_enabled.tolist() == [True, True, False, True, True, True]
+    assert r.amp_enabled == [True, True, False, True, True, True]
     assert not mini.killed  # this very line's #3O re-enabled it: read before, or never seen
 
 
@@ -90,7 +90,7 @@ def test_a_stale_reply_is_never_taken_for_the_current_one(pmac, mini):
     with pytest.raises(PmacCommError):  # skipped, and this cycle's own never comes in time
         pmac.exchange(xch, np.zeros(6), 2)
     assert pmac.transport.counters.stale_replies >= 1
-    assert xch.reading.echo == 0 and xch.reading.amp_enabled.all()  # cycle 1's reading kept
+    assert xch.reading.echo == 0 and all(xch.reading.amp_enabled)  # cycle 1's reading kept
 
 
 def test_a_late_duplicate_of_the_last_reply_is_skipped(pmac, mini):
@@ -104,7 +104,7 @@ def test_a_late_duplicate_of_the_last_reply_is_skipped(pmac, mini):
 
 def test_exchange_without_setup_reads_every_amplifier_as_killed(pmac):
     r = pmac.exchange(CycleExchange(MOTORS, 1000, 1001), np.zeros(6), 1)
-    assert not r.amp_enabled.any()
+    assert not any(r.amp_enabled)
 
 
 def test_err_reply(pmac):

@@ -121,9 +121,9 @@ def test_the_read_only_line_is_decoded_by_the_cycle_parser(tcp_peer, mini):
     with _link(tcp_peer.port, timeout_s=1.0) as pmac:
         run = measure_link(pmac, xch, 200.0, MonotonicClock(spin_ns=0), 0.1, max_failures=5)
     assert run.exchanges == 20 - run.missed and run.failures == 0 and not run.gave_up
-    assert run.reading.pos_counts.tolist() == [1000.5, 2000.5, 3000.5]
-    assert run.reading.vel_counts.tolist() == [-0.25, -0.5, -0.75]
-    assert run.reading.echo == 40 and not run.reading.amp_enabled.any()  # Mn39 undefined
+    assert run.reading.pos_counts == [1000.5, 2000.5, 3000.5]
+    assert run.reading.vel_counts == [-0.25, -0.5, -0.75]
+    assert run.reading.echo == 40 and not any(run.reading.amp_enabled)  # Mn39 undefined
     assert mini.p == {1000: 41.0, 1001: 40.0}  # read, never written
 
 

@@ -4,6 +4,7 @@ CycleReading."""
 
 from __future__ import annotations
 
+import math
 import socket
 import threading
 
@@ -55,8 +56,8 @@ def _chunks(data: bytes, cuts: list[int]) -> list[bytes]:
 
 def assert_reading_finite(xch: CycleExchange) -> None:
     r = xch.reading
-    assert np.isfinite(r.pos_counts).all() and np.isfinite(r.vel_counts).all()
-    assert r.amp_enabled.dtype == bool and isinstance(r.echo, int)
+    assert all(map(math.isfinite, r.pos_counts + r.vel_counts))
+    assert all(type(a) is bool for a in r.amp_enabled) and isinstance(r.echo, int)
 
 
 def decode_path(data: bytes, cuts: list[int], framing: Framing, expect: int | None) -> None:
@@ -241,5 +242,5 @@ def test_udp_transport_still_works_after_fuzzing(udp, peer):
     from umac_ctrl.pmac import Pmac
 
     reading = Pmac(udp).exchange(xch, np.zeros(N), HB)
-    assert reading.pos_counts.tolist() == [1.5] * 6 and reading.echo == 7
-    assert reading.amp_enabled.all()
+    assert reading.pos_counts == [1.5] * 6 and reading.echo == 7
+    assert all(reading.amp_enabled)

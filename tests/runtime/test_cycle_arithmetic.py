@@ -44,7 +44,7 @@ def make(kp=100.0, kd=20.0, ref=(0.2, 0.3, 1.0), law="pd") -> ControlCycle:
 
 def test_counts_become_joint_units():
     c = make()
-    c.measure(np.array([200.0, 600.0, 500.0]), np.array([1.0, -2.0, 0.25]))
+    c.measure([200.0, 600.0, 500.0], [1.0, -2.0, 0.25])
     assert c.q == [0.2, 0.3, 1.0]
     # counts/servo cycle × servo_hz / counts_per_unit
     np.testing.assert_allclose(c.dq, [2.0, -2.0, 1.0], rtol=1e-15)
@@ -52,7 +52,7 @@ def test_counts_become_joint_units():
 
 def test_pd_output_is_scaled_to_percent_of_ixx69():
     c = make()
-    c.measure(np.array([210.0, 600.0, 500.0]), np.zeros(3))  # +0.01 on joint a
+    c.measure([210.0, 600.0, 500.0], [0.0] * 3)  # +0.01 on joint a
     c.reference(0.0)
     assert c.control(0.0) is None
     # pd with identity model: τ = −(kp·e + kd·ė) = −1.0 on joint a → −1 % of 100
@@ -63,7 +63,7 @@ def test_pd_output_is_scaled_to_percent_of_ixx69():
 
 def test_saturation_clips_and_u_sat_follows():
     c = make(kp=1e5)
-    c.measure(np.array([210.0, 600.0, 500.0]), np.zeros(3))
+    c.measure([210.0, 600.0, 500.0], [0.0] * 3)
     c.reference(0.0)
     assert c.control(0.0) is None
     assert c.saturated == 1
@@ -73,7 +73,7 @@ def test_saturation_clips_and_u_sat_follows():
 def test_state_abort_leaves_outputs_alone():
     c = make()
     c.pct[:] = [5.0, 6.0, 7.0]
-    c.measure(np.array([math.nan, 600.0, 500.0]), np.zeros(3))
+    c.measure([math.nan, 600.0, 500.0], [0.0] * 3)
     c.reference(0.0)
     abort = c.control(0.0)
     assert abort.cause is AbortCause.NON_FINITE_STATE
@@ -84,7 +84,7 @@ def test_row_holds_the_cycle():
     c = make()
     layout = SampleLayout(N)
     row = np.zeros(layout.width)
-    c.measure(np.array([210.0, 600.0, 500.0]), np.zeros(3))
+    c.measure([210.0, 600.0, 500.0], [0.0] * 3)
     c.reference(0.0)
     c.control(0.0)
     c.fill_row(row, layout)
@@ -99,8 +99,8 @@ def test_a_cycle_keeps_only_its_latest_values(law):
     c = make(law=law)
     layout = SampleLayout(N)
     row = np.zeros(layout.width)
-    pos = np.array([210.0, 600.0, 500.0])
-    vel = np.zeros(3)
+    pos = [210.0, 600.0, 500.0]  # what CycleReading holds
+    vel = [0.0] * 3
 
     def cycle():
         c.measure(pos, vel)

@@ -51,19 +51,18 @@ def amp_enabled_mvar(motor: int) -> int:
 
 
 class CycleReading:
-    """One cycle's measurements, filled in place: ``pos_counts`` (counts), ``vel_counts``
-    (counts per servo cycle), ``amp_enabled`` (bool per motor, read before this cycle's
-    writes: False means the controller killed the motor), ``echo`` (the watchdog's copy of
-    the heartbeat)."""
+    """One cycle's measurements, lists filled in place: ``pos_counts`` (counts),
+    ``vel_counts`` (counts per servo cycle), ``amp_enabled`` (bool per motor, read before this
+    cycle's writes: False means the controller killed the motor), ``echo`` (the watchdog's
+    copy of the heartbeat). Lists, not arrays: the loop's scalar code reads them as they are,
+    where arrays cost a conversion each way every cycle."""
 
-    __slots__ = ("_counts", "amp_enabled", "echo", "pos_counts", "vel_counts")
+    __slots__ = ("amp_enabled", "echo", "pos_counts", "vel_counts")
 
     def __init__(self, n: int) -> None:
-        # Positions and velocities are views of one array: one copy per cycle fills both.
-        self._counts = np.zeros(2 * n)
-        self.pos_counts = self._counts[:n]
-        self.vel_counts = self._counts[n:]
-        self.amp_enabled = np.zeros(n, dtype=bool)
+        self.pos_counts = [0.0] * n
+        self.vel_counts = [0.0] * n
+        self.amp_enabled = [False] * n
         self.echo = 0
 
 
@@ -88,6 +87,7 @@ class CycleExchange:
                                  rf"{NUMBER.pattern}")
         self._separators = "\r" * (self.expect_lines - 1)  # what a plain reply's join leaves
         self._all_on, self._all_on_text = [1.0] * self.n, ["1"] * self.n
+        self._all_true = [True] * self.n
         self.reading = CycleReading(self.n)
         self._sent = -1  # the heartbeat of the line last encoded
 
@@ -100,7 +100,8 @@ class CycleExchange:
     def encode(self, outputs_pct: Sequence[float], heartbeat: int) -> str:
         """The request line for n outputs (a list of floats, or an array); GuardError if an
         output is not finite within ±100 % or the heartbeat is not an int in 0..2**35-1."""
-        vals = outputs_pct.tolist() if isinstance(outputs_pct, np.ndarray) else list(outputs_pct)
+        vals = outputs_pct if type(outputs_pct) is list else (
+            outputs_pct.tolist() if isinstance(outputs_pct, np.ndarray) else list(outputs_pct))
         if len(vals) != self.n:
             raise GuardError(f"refused: {len(vals)} outputs for {self.n} motors")
         for x in vals:
@@ -135,7 +136,8 @@ class CycleExchange:
         if vals is None:
             vals = self._strict_values(lines)
         # NUMBER admits no nan/inf spelling, but a mantissa of 309+ digits still overflows.
-        if not all(map(math.isfinite, vals)):
+        # A finite sum rules that out at once; only an overflowing one needs each value seen.
+        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
             raise PmacProtocolError(f"cycle reply {lines!r} has a value out of range")
         if vals[-1] != heartbeat:
             raise PmacProtocolError(f"stale reply: heartbeat read back as {lines[-1]!r}, "
@@ -150,11 +152,9 @@ class CycleExchange:
         echo = vals[-2]
         if echo != int(echo):
             raise PmacProtocolError(f"heartbeat echo {lines[-2]!r} is not an integer")
-        if all_on:
-            r.amp_enabled.fill(True)
-        else:
-            r.amp_enabled[:] = amps
-        r._counts[:] = vals[n:3 * n]
+        r.amp_enabled[:] = self._all_true if all_on else [a == 1.0 for a in amps]
+        r.pos_counts[:] = vals[n:2 * n]
+        r.vel_counts[:] = vals[2 * n:3 * n]
         r.echo = int(echo)
         return r
 

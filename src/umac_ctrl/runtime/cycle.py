@@ -10,6 +10,7 @@ tested on its own.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from operator import mul, sub, truediv
 
 import numpy as np
@@ -59,10 +60,10 @@ class ControlCycle:
         self.u_raw, self.u_sat, self.pct = [0.0] * n, [0.0] * n, [0.0] * n
         self.saturated = 0  # outputs clipped to ±100 % in the last cycle
 
-    def measure(self, pos_counts: np.ndarray, vel_counts: np.ndarray) -> None:
+    def measure(self, pos_counts: Sequence[float], vel_counts: Sequence[float]) -> None:
         """Counts (and counts per servo cycle) to joint units (and joint units per second)."""
-        self.q = list(map(truediv, pos_counts.tolist(), self._cpu))
-        self.dq = list(map(mul, vel_counts.tolist(), self._vel_scale))
+        self.q = list(map(truediv, pos_counts, self._cpu))
+        self.dq = list(map(mul, vel_counts, self._vel_scale))
 
     def tabulate_reference(self, cycles: int, dt: float) -> bool:
         """Sample the reference of cycles 0 … cycles−1 (t = k·dt) ahead of the run, so that

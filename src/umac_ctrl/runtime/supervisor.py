@@ -141,13 +141,12 @@ class Supervisor:
             f"{type(error).__name__}: {error}",
         )
 
-    def check_amps(self, enabled: np.ndarray, motors: Sequence[int]) -> Abort | None:
+    def check_amps(self, enabled: Sequence[bool], motors: Sequence[int]) -> Abort | None:
         """Every amplifier still enabled: a disabled one was killed by the controller (a PLC's
         CMD^K, a terminal's ^K, the watchdog), and the host must not drive it back on."""
-        flags = enabled.tolist()  # all() on a list costs a tenth of ndarray.all()
-        if all(flags):
+        if all(enabled):
             return None
-        i = flags.index(False)
+        i = list(enabled).index(False)
         return Abort(AbortCause.MOTORS_KILLED,
                      f"motor #{motors[i]} ({self.names[i]}) killed by the controller "
                      "(amplifier disabled)")

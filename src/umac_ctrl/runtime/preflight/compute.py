@@ -56,8 +56,8 @@ class CycleWork:
         reading = xch.decode(lines, k)
         t1 = clock()
         # The joints follow the reference of the previous cycle (untimed set-up).
-        np.multiply(cyc.q_ref, self.cpu, out=reading.pos_counts)
-        np.multiply(cyc.dq_ref, self.cpu / self.servo_hz, out=reading.vel_counts)
+        reading.pos_counts[:] = np.multiply(cyc.q_ref, self.cpu).tolist()
+        reading.vel_counts[:] = np.multiply(cyc.dq_ref, self.cpu / self.servo_hz).tolist()
         t2 = clock()
         t = k * self.dt
         cyc.measure(reading.pos_counts, reading.vel_counts)
