@@ -2,10 +2,12 @@
 
 Not in CI (@slow). The electro-coating cycle lasts 26 s and turns each wheel by 6π, so the
 soak runs a CSV trajectory that plays the cycle forwards and then backwards, over and over.
-Reported and asserted: missed cycles, the dry-run's resident memory after warm-up versus at
-the end, and the log's integrity (complete, every executed cycle present, no drops). Also
-reported: the CPU time the hypervisor took from this machine during the run ("steal" in
-/proc/stat), because on a virtual machine that, not the service, stalls both processes.
+Reported and asserted: missed cycles, the dry-run's resident memory at half time versus at
+the end (start-up, which builds the 30-minute trajectory and peaks near 0.5 GB, can take more
+than ten seconds on a slow machine; by half time it is long over), and the log's integrity
+(complete, every executed cycle present, no drops). Also reported: the CPU time the hypervisor
+took from this machine during the run ("steal" in /proc/stat), because on a virtual machine
+that, not the service, stalls both processes.
 
 It runs with the product's own limits: the 50-ms watchdog, the default echo lag and the
 wheels' 0.2-rad following-error limit. On a VM that stalls both processes for tens of
@@ -35,7 +37,7 @@ from umac_ctrl.trajectory import trajectory_from_config
 
 SECONDS = float(os.environ.get("SOAK_SECONDS", "1800"))
 CSV_HZ = 200.0  # the trajectory is a spline through these samples
-WARMUP_S = 10.0
+WARMUP_S = 10.0  # RSS is sampled from here on
 MAX_MISSED = 0.005  # the loop target (≤ 0.5 % missed at 1 kHz)
 MAX_RSS_GROWTH_MB = 20.0
 # Relaxed limits for a VM that stalls (module docstring); unset, the product's own.
@@ -125,15 +127,17 @@ def test_soak(tmp_path):
     loop = result["loop"]
     served = loop["cycles"] + loop["missed"]
     missed = loop["missed"] / served
-    growth = samples[-1][1] - samples[0][1]
+    half = next(rss for t, rss in samples if t >= SECONDS / 2)
+    growth = samples[-1][1] - half
     per_second = np.diff(steals)
     limits = "product limits" if WATCHDOG_MS is WHEEL_LIMIT is None else (
         f"relaxed: watchdog {WATCHDOG_MS} ms, wheel limit {WHEEL_LIMIT} rad")
     print(f"\nsoak {SECONDS:g} s ({limits}): {result['stop_reason']}; "
           f"{loop['cycles']} cycles, missed {loop['missed']} ({100 * missed:.3f} %), lateness "
           f"p99 {loop['lateness_us']['p99']:.0f} us max {loop['lateness_us']['max']:.0f} us, "
-          f"comm failures {loop['comm_failures']}; RSS {samples[0][1]:.1f} MB after warm-up "
-          f"-> {samples[-1][1]:.1f} MB at the end (max {max(s for _, s in samples):.1f} MB); "
+          f"comm failures {loop['comm_failures']}; RSS {samples[0][1]:.1f} MB after warm-up, "
+          f"{half:.1f} MB at half time -> {samples[-1][1]:.1f} MB at the end "
+          f"(max {max(s for _, s in samples):.1f} MB); "
           f"host steal {steals[-1] - steals[0]:.2f} s, worst second {per_second.max():.2f} s, "
           f"{int((per_second > 0.01).sum())} seconds over 10 ms")
     assert proc.returncode == 0, err
