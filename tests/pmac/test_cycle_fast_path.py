@@ -14,7 +14,7 @@ from umac_ctrl.pmac import codec
 from umac_ctrl.pmac.codec import Framing, ReplyAssembler
 from umac_ctrl.pmac.errors import PmacCommError, PmacError, PmacProtocolError, PmacTimeout
 from umac_ctrl.pmac.exchange import CycleExchange
-from umac_ctrl.pmac.sim import Delivery, SimTransport
+from umac_ctrl.pmac.sim import Delivery, InstantLink, SimTransport
 from umac_ctrl.pmac.wire import MAX_REQUEST_DATA
 
 MOTORS = [1, 2, 3]
@@ -26,22 +26,16 @@ def reply(heartbeat: int = HEARTBEAT, lead: bytes = b"") -> bytes:
     return b"".join(lead + x.encode() + b"\r" for x in lines) + b"\x06"
 
 
-class Script:
+class Script(InstantLink):
     """A link whose every request is answered by the next packets of ``answers`` (a list of
     packets per request; an empty list is a lost reply), all arriving at once."""
 
     def __init__(self, answers: list[list[bytes]]) -> None:
+        super().__init__(peer=None)
         self.answers = list(answers)
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def wait_until(self, t: float) -> None:
-        self.t = max(self.t, t)
 
     def send(self, packet: bytes) -> list[Delivery]:
-        return [Delivery(self.t, p) for p in self.answers.pop(0)]
+        return [Delivery(self.now(), p) for p in self.answers.pop(0)]
 
 
 def both(answers: list[list[bytes]], framing: Framing = codec.DEFAULT_FRAMING, retries: int = 0):

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import select
 import socket
-import time
 
 from umac_ctrl.pmac.codec import DEFAULT_FRAMING, Framing
 from umac_ctrl.pmac.errors import PmacCommError, PmacTimeout
-from umac_ctrl.pmac.transport import EthernetTransport
+from umac_ctrl.pmac.transport import EthernetTransport, poll_until
 
 _RECV_SIZE = 65536
 
@@ -70,8 +69,7 @@ class TcpTransport(EthernetTransport):
                 raise PmacCommError(f"send to {self._where()} failed: {exc}") from exc
             if not view:
                 return
-            remaining = deadline - time.monotonic()
-            if remaining <= 0 or not self._poll_out.poll(remaining * 1e3):
+            if not poll_until(self._poll_out, deadline):
                 self._drop()  # part of a request may be on the wire: the stream is lost
                 raise PmacTimeout(f"send to {self._where()} timed out")
 
@@ -80,9 +78,7 @@ class TcpTransport(EthernetTransport):
         if sock is None:
             raise PmacCommError(f"not connected to {self._where()}")
         while True:
-            remaining = deadline - time.monotonic()
-            # poll() takes milliseconds and rounds up: it never returns before the deadline.
-            if remaining <= 0 or not self._poll.poll(remaining * 1e3):
+            if not poll_until(self._poll, deadline):
                 raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s")
             try:
                 data = sock.recv(_RECV_SIZE)

@@ -9,6 +9,7 @@ command language (see ``serial_link``).
 
 from __future__ import annotations
 
+import select
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -21,6 +22,13 @@ from umac_ctrl.pmac.wire import MAX_REPLY_PACKET, MAX_REQUEST_DATA, MAX_WRITEBUF
 
 Collector = ReplyAssembler | FixedReply
 _READREADY_POLL_S = 0.0005
+
+
+def poll_until(poller: select.poll, deadline: float) -> bool:
+    """Wait in ``poller`` until its socket is ready (True) or ``time.monotonic()`` reaches
+    ``deadline`` (False). poll() takes milliseconds and rounds up: never before the deadline."""
+    remaining = deadline - time.monotonic()
+    return remaining > 0 and bool(poller.poll(remaining * 1e3))
 
 
 def _line_data(line: str) -> bytes:

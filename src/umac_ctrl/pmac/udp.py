@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import select
 import socket
-import time
 
 from umac_ctrl.pmac.codec import DEFAULT_FRAMING, Framing
 from umac_ctrl.pmac.errors import PmacCommError, PmacTimeout
-from umac_ctrl.pmac.transport import EthernetTransport
+from umac_ctrl.pmac.transport import EthernetTransport, poll_until
 
 _RECV_SIZE = 65536
 
@@ -62,9 +61,7 @@ class UdpTransport(EthernetTransport):
 
     def _recv_raw(self, deadline: float) -> bytes:
         while True:
-            remaining = deadline - time.monotonic()
-            # poll() takes milliseconds and rounds up: it never returns before the deadline.
-            if remaining <= 0 or not self._poll.poll(remaining * 1e3):
+            if not poll_until(self._poll, deadline):
                 raise PmacTimeout(f"no reply from {self._where()} within {self.timeout_s:g} s")
             try:
                 return self._sock.recv(_RECV_SIZE)
