@@ -9,8 +9,10 @@ a sleeping server cannot (hil_sim.servers):
 - integrate the plant of the servo ticks due before it right after the previous reply, while
   the host computes (``Emulator.step_ahead``), so those ticks no longer stand in its way.
 
-Beside its host on one CPU the emulator does neither; it uses the prediction only to keep its
-servo ticks out of the host's turns (``EmulatorServer._host_turn_end``).
+Beside its host on one CPU the emulator does not poll; it uses the prediction to keep its servo
+ticks out of the host's turns (``EmulatorServer._host_turn_end``) and to integrate the plant of
+the ticks due by the next request just before its turn, while the host sleeps
+(``EmulatorServer._ahead_of_request``).
 
 Nothing a host sees depends on this prediction, only when the emulator does its work.
 """

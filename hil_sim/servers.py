@@ -6,7 +6,8 @@ up to the present before it reads any request, and runs each tick at its deadlin
 request waits for another thread, and no thread waits for the GIL. While a host sends a
 regular cycle (hil_sim.rhythm) it also integrates the plant ahead after each reply and polls
 instead of sleeping when the next request is due — unless it runs beside the host on one CPU
-(``beside_host``): then it does neither, and its ticks wait through the host's turns.
+(``beside_host``): then it does neither, its ticks wait through the host's turns, and it
+integrates ahead only the ticks due by the next request, just before the host's turn.
 
 - TCP (port 1025 by default): a stream of Ethernet requests; several requests may share a
   read, and one may be split across reads. Each connection is its own session.
@@ -60,6 +61,9 @@ HOST_COMPUTE_S = 200e-6
 #: ... and before its next request, while it spins up to its deadline (loop.spin_us, 50 us in
 #: the dry-run configs): a tick begun then (about 50 us here) would still run at the deadline.
 HOST_SPIN_S = 100e-6
+#: Beside its host, the ticks integrated ahead of its next request: those due up to this long
+#: after the request is expected (it comes a little late or early: hil_sim.rhythm smooths).
+AHEAD_MARGIN_S = 50e-6
 _HOST_REQUESTS = frozenset({"udp", "tcp", "pty"})  # the endpoints a host cycle talks through
 
 
@@ -126,6 +130,7 @@ class EmulatorServer:
         self._seq = itertools.count()
         self._rhythm = RequestRhythm()
         self._ahead_cost = 100e-6  # s per tick of step_ahead, smoothed (a first guess)
+        self._ahead_for = -math.inf  # beside the host: the request last integrated ahead of
         self._thread: threading.Thread | None = None
         self._stopping = False
         self._clocked = False  # this server's thread drives the emulator's servo clock
@@ -235,6 +240,8 @@ class EmulatorServer:
             now = time.monotonic()
             turn_end = self._host_turn_end(now)
             wake = min(sync(defer=True), now + IDLE_POLL_S) if turn_end is None else turn_end
+            if self.beside_host:
+                wake = min(wake, self._ahead_of_request(time.monotonic()))
             if self._pending:
                 wake = min(wake, self._pending[0][0])
             # Every request then runs the ticks due at its arrival first (Emulator._now).
@@ -280,9 +287,29 @@ class EmulatorServer:
         due = self._rhythm.expected(now)
         if due is None:
             return
-        ticks = min(self.emulator.ticks_due_before(due),
-                    int((due - POLL_LEAD_S - now) / self._ahead_cost))
+        self._integrate_ahead(min(self.emulator.ticks_due_before(due),
+                                  int((due - POLL_LEAD_S - now) / self._ahead_cost)))
+
+    def _ahead_of_request(self, now: float) -> float:
+        """Beside the host: the ticks due in its turn before its next request wait for that
+        request and run in its path. Just before that turn begins, while the host sleeps,
+        integrate their plant steps (the outputs hold until the request), so that in the
+        path they only take the results. Returns when to call again (inf: no rhythm)."""
+        due = self._rhythm.expected(now)
+        if due is None or due == self._ahead_for:
+            return math.inf
+        ticks = self.emulator.ticks_due_before(due + AHEAD_MARGIN_S)
+        start = due - HOST_SPIN_S - ticks * self._ahead_cost
+        if now < start:
+            return start
+        self._ahead_for = due
+        self._integrate_ahead(ticks)
+        return math.inf
+
+    def _integrate_ahead(self, ticks: int) -> None:
+        """``Emulator.step_ahead(ticks)``, keeping the smoothed cost per tick."""
         if ticks > 0:
+            now = time.monotonic()
             self.emulator.step_ahead(ticks)
             spent = (time.monotonic() - now) / ticks
             self._ahead_cost += AHEAD_COST_SMOOTHING * (spent - self._ahead_cost)

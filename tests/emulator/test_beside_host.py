@@ -1,10 +1,12 @@
 """The emulator beside its host on one CPU (``umac-ctrl emulator --cpu``) keeps out of the
-host's turns: it never integrates ahead, which on its own CPU it does after each reply (a real
-server with its I/O thread running, a real UDP client sending a 1-kHz cycle), and its servo
-ticks wait while the host computes and while it spins up to its next request."""
+host's turns: it never integrates ahead after a reply, as on its own CPU it does (a real server
+with its I/O thread running, a real UDP client sending a 1-kHz cycle), but just before the
+host's turn ahead of its next request; and its servo ticks wait while the host computes and
+while it spins up to its next request."""
 
 from __future__ import annotations
 
+import math
 import socket
 import time
 
@@ -13,22 +15,28 @@ from emu_bytes import address, getresponse
 
 from hil_sim.emulator import Emulator
 from hil_sim.rhythm import POLL_TAIL_S
-from hil_sim.servers import HOST_COMPUTE_S, HOST_SPIN_S, EmulatorServer
+from hil_sim.servers import AHEAD_MARGIN_S, HOST_COMPUTE_S, HOST_SPIN_S, EmulatorServer
 
 
-def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> int:
-    """How often the server set out to integrate ahead while serving a 1-kHz cycle."""
+def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> tuple[int, int]:
+    """While the server serves a 1-kHz cycle: how often it set out to integrate ahead after a
+    reply, and how often it integrated any ticks ahead at all."""
     emu = Emulator(cfg.machine, cfg.plant, realtime=True)
     server = EmulatorServer(emu, udp=("127.0.0.1", 0), beside_host=beside_host)
     emu.command("I3=2 I6=1 #1O1#2O1#3O0.5#4O1#5O1#6O0.5")
-    calls = []
-    step_ahead = server._step_ahead
+    after_reply, integrated = [], []
+    step_ahead, emu_step_ahead = server._step_ahead, emu.step_ahead
 
     def counted() -> None:
-        calls.append(None)
+        after_reply.append(None)
         step_ahead()
 
+    def counted_ticks(ticks: int) -> None:
+        integrated.append(ticks)
+        emu_step_ahead(ticks)
+
     server._step_ahead = counted
+    emu.step_ahead = counted_ticks
     endpoints = server.start()
     try:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as client:
@@ -40,13 +48,15 @@ def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> int:
                 time.sleep(0.001)
     finally:
         server.stop()
-    return len(calls)
+    return len(after_reply), len(integrated)
 
 
 @pytest.mark.parametrize(("beside_host", "expected"), [(False, 30), (True, 0)])
 def test_it_integrates_ahead_after_each_request_only_on_a_cpu_of_its_own(cfg, beside_host,
                                                                            expected):
-    assert _step_aheads(cfg, beside_host=beside_host) == expected
+    after_reply, integrated = _step_aheads(cfg, beside_host=beside_host)
+    assert after_reply == expected
+    assert integrated > 0  # beside the host: before its requests (a tick due in 2 of 3 gaps)
 
 
 @pytest.fixture
@@ -86,3 +96,30 @@ def test_without_a_rhythm_or_on_a_cpu_of_its_own_ticks_never_wait(beside):
     server, t = beside()
     server.beside_host = False
     assert server._host_turn_end(t + 1e-6) is None
+
+
+def test_beside_its_host_it_integrates_the_ticks_due_by_the_next_request_once_before_its_turn(
+        beside):
+    server, t = beside()
+    due = t + 1e-3
+    asked, integrated = [], []
+    server.emulator.ticks_due_before = lambda when: asked.append(when) or 2
+    server.emulator.step_ahead = integrated.append
+    start = due - HOST_SPIN_S - 2 * server._ahead_cost  # two ticks' time before the turn
+    assert server._ahead_of_request(start - 1e-6) == start  # wake then
+    assert integrated == []
+    assert server._ahead_of_request(start) == math.inf
+    assert integrated == [2]
+    assert asked[-1] == due + AHEAD_MARGIN_S
+    assert server._ahead_of_request(start + 1e-5) == math.inf  # once per request
+    assert integrated == [2]
+    server._rhythm.arrived(due)  # the next request: the one after it is next
+    next_start = due + 1e-3 - HOST_SPIN_S - 2 * server._ahead_cost  # at the cost measured
+    assert server._ahead_of_request(due + 1e-5) == pytest.approx(next_start, abs=1e-9)
+    assert integrated == [2]
+
+
+def test_without_a_rhythm_nothing_is_integrated_ahead_of_a_request(beside):
+    server, _t = beside(period_s=1.0)
+    server.emulator.step_ahead = lambda ticks: pytest.fail("integrated ahead without a rhythm")
+    assert server._ahead_of_request(_t + 0.5) == math.inf
