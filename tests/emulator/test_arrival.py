@@ -43,6 +43,24 @@ def test_a_tcp_read_is_stamped_too():
             assert stamps.arrival(ancdata) <= time.monotonic() - 0.04
 
 
+def test_where_the_kernel_cannot_stamp_a_read_carries_no_stamp(monkeypatch):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        rx.bind(("127.0.0.1", 0))
+        monkeypatch.setattr(stamps.sys, "platform", "darwin")
+        assert not stamps.enable(rx)
+        assert rx.getsockopt(socket.SOL_SOCKET, stamps.SO_TIMESTAMPNS) == 0
+        tx.sendto(b"x", rx.getsockname())
+        _data, ancdata, _flags, _addr = rx.recvmsg(16, stamps.ANCILLARY_SIZE)
+    assert stamps.arrival(ancdata) is None  # handle_on then answers from the present
+
+
+def test_a_socket_that_refuses_the_option_is_not_stamped():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.close()  # setsockopt then fails (EBADF), as on a kernel without SO_TIMESTAMPNS
+    assert not stamps.enable(sock)
+
+
 def test_no_stamp_and_a_stamp_from_the_future():
     assert stamps.arrival([]) is None
     assert stamps.arrival([(socket.SOL_SOCKET, 99, bytes(16))]) is None

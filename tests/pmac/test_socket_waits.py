@@ -1,11 +1,13 @@
 """The Ethernet back-ends wait in poll() on non-blocking sockets: a send that cannot finish by
-the deadline is a timeout that drops the connection, and a reply that never comes is a timeout
-at the deadline (real loopback sockets)."""
+the deadline is a timeout that drops the connection, a reply that never comes is a timeout at
+the deadline, and a socket found readable with nothing left to read is waited on again (real
+loopback sockets)."""
 
 from __future__ import annotations
 
 import socket
 import time
+from collections.abc import Callable
 
 import pytest
 
@@ -55,3 +57,53 @@ def test_no_reply_times_out_at_the_deadline(kind, deaf_server):
         t.close()
         if mute is not None:
             mute.close()
+
+
+class _ReadinessThief:
+    """Stands in for a transport's poller: the first time its socket is readable, a second
+    descriptor of that socket takes everything there before the transport reads, as when the
+    kernel drops a datagram between poll and recv; at the next wait the peer sends ``then``."""
+
+    def __init__(self, poller, sock: socket.socket, send_then: Callable[[], None]) -> None:
+        self.poller, self.send_then = poller, send_then
+        self.thief = sock.dup()
+        self.stolen = b""
+        self.waits = 0
+
+    def poll(self, timeout_ms: float):
+        self.waits += 1
+        if self.waits == 2:
+            self.send_then()
+        ready = self.poller.poll(timeout_ms)
+        if ready and self.waits == 1:
+            self.thief.setblocking(False)
+            while True:
+                try:
+                    self.stolen += self.thief.recv(65536)
+                except BlockingIOError:
+                    break
+        return ready
+
+
+@pytest.mark.parametrize("kind", ["udp", "tcp"])
+def test_a_socket_readable_with_nothing_to_read_is_waited_on_again(kind, deaf_server):
+    if kind == "udp":
+        peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        peer.bind(("127.0.0.1", 0))
+        t = UdpTransport("127.0.0.1", peer.getsockname()[1], timeout_s=1.0)
+        where = t._sock.getsockname()
+        send = lambda data: peer.sendto(data, where)  # noqa: E731
+    else:
+        t = TcpTransport("127.0.0.1", deaf_server.getsockname()[1], timeout_s=1.0)
+        peer, _ = deaf_server.accept()
+        send = peer.sendall
+    thief = t._poll = _ReadinessThief(t._poll, t._sock, lambda: send(b"kept"))
+    try:
+        send(b"first")
+        assert t._recv_raw(time.monotonic() + 1.0) == b"kept"
+        assert thief.stolen == b"first"
+        assert thief.waits == 2
+    finally:
+        thief.thief.close()
+        t.close()
+        peer.close()
