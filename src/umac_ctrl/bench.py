@@ -33,7 +33,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -123,15 +123,26 @@ class Figure:
 
 def median_us(fn: Callable[[], object], n: int, warmup: int | None = None) -> float:
     """Median wall time of one call of ``fn`` in µs over ``n`` timed calls."""
+    return medians_us([fn], n, warmup)[0]
+
+
+def medians_us(fns: Sequence[Callable[[], object]], n: int,
+               warmup: int | None = None) -> list[float]:
+    """Median wall time in µs of one call of each of ``fns``, called in turn ``n`` times each
+    (after ``warmup`` untimed rounds, default n // 10): interleaved, the calls meet the same
+    conditions — the host's speed, where the scheduler has put the threads — so their ratio
+    holds even when those change within the measurement."""
     for _ in range(n // 10 if warmup is None else warmup):
-        fn()
+        for fn in fns:
+            fn()
     clock = time.perf_counter_ns
-    times = []
+    times: list[list[int]] = [[] for _ in fns]
     for _ in range(n):
-        t0 = clock()
-        fn()
-        times.append(clock() - t0)
-    return statistics.median(times) / 1000.0
+        for fn, fn_times in zip(fns, times, strict=True):
+            t0 = clock()
+            fn()
+            fn_times.append(clock() - t0)
+    return [statistics.median(fn_times) / 1000.0 for fn_times in times]
 
 
 def _config():
@@ -446,9 +457,9 @@ def exchange_vs_bare(kind: str) -> Callable[[bool, Calibration | None], Measurem
             try:
                 with Pmac(open_transport(f"{kind}://127.0.0.1:{peer.port}",
                                          timeout_s=1.0)) as pmac:
-                    bare_us = median_us(bare_round_trip, n)
                     before = pmac.transport.counters.requests
-                    ours_us = median_us(lambda: pmac.exchange(xch, pct, CYCLE_HEARTBEAT), n)
+                    bare_us, ours_us = medians_us(
+                        [bare_round_trip, lambda: pmac.exchange(xch, pct, CYCLE_HEARTBEAT)], n)
                     per_cycle = (pmac.transport.counters.requests - before) / (n + n // 10)
             finally:
                 bare.close()

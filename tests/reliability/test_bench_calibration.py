@@ -79,3 +79,12 @@ def test_a_signal_stops_the_bench_at_once(sig, figure, after):
     assert f"measuring {after}" not in err and "Traceback" not in err
     assert out.startswith("| figure")
     assert took < 20.0  # generous: the figure itself would take far longer
+
+
+def test_figures_compared_with_each_other_are_timed_in_turn():
+    calls: list[str] = []
+    medians = bench.medians_us([lambda: calls.append("bare"), lambda: calls.append("ours")], 20,
+                               warmup=2)
+    assert calls == ["bare", "ours"] * 22  # two untimed rounds, then 20 timed, interleaved
+    assert len(medians) == 2
+    assert all(m >= 0.0 for m in medians)
