@@ -39,25 +39,38 @@ def test_a_tcp_send_that_cannot_finish_times_out_and_drops_the_connection(deaf_s
         t.close()
 
 
-@pytest.mark.parametrize("kind", ["udp", "tcp"])
-def test_no_reply_times_out_at_the_deadline(kind, deaf_server):
-    if kind == "udp":
-        mute = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        mute.bind(("127.0.0.1", 0))
-        t = UdpTransport("127.0.0.1", mute.getsockname()[1], timeout_s=0.15)
-    else:
-        mute = None
-        t = TcpTransport("127.0.0.1", deaf_server.getsockname()[1], timeout_s=0.15)
-    try:
-        start = time.monotonic()
-        with pytest.raises(PmacTimeout, match="no reply"):
-            t._recv_raw(start + 0.15)
-        assert time.monotonic() - start >= 0.15
-    finally:
-        t.close()
-        if mute is not None:
-            mute.close()
+@pytest.fixture
+def link(deaf_server):
+    """Makes a transport of a kind and its silent peer: (transport, send), where send(bytes)
+    makes the peer send to the transport. Closes both after the test."""
+    made = []
 
+    def make(kind: str, timeout_s: float) -> tuple[UdpTransport | TcpTransport, Callable]:
+        if kind == "udp":
+            peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            peer.bind(("127.0.0.1", 0))
+            t = UdpTransport("127.0.0.1", peer.getsockname()[1], timeout_s=timeout_s)
+            where = t._sock.getsockname()
+            made.append((t, peer))
+            return t, lambda data: peer.sendto(data, where)
+        t = TcpTransport("127.0.0.1", deaf_server.getsockname()[1], timeout_s=timeout_s)
+        peer, _ = deaf_server.accept()
+        made.append((t, peer))
+        return t, peer.sendall
+
+    yield make
+    for t, peer in made:
+        t.close()
+        peer.close()
+
+
+@pytest.mark.parametrize("kind", ["udp", "tcp"])
+def test_no_reply_times_out_at_the_deadline(kind, link):
+    t, _send = link(kind, 0.15)
+    start = time.monotonic()
+    with pytest.raises(PmacTimeout, match="no reply"):
+        t._recv_raw(start + 0.15)
+    assert time.monotonic() - start >= 0.15
 
 class _ReadinessThief:
     """Stands in for a transport's poller: the first time its socket is readable, a second
@@ -86,17 +99,8 @@ class _ReadinessThief:
 
 
 @pytest.mark.parametrize("kind", ["udp", "tcp"])
-def test_a_socket_readable_with_nothing_to_read_is_waited_on_again(kind, deaf_server):
-    if kind == "udp":
-        peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        peer.bind(("127.0.0.1", 0))
-        t = UdpTransport("127.0.0.1", peer.getsockname()[1], timeout_s=1.0)
-        where = t._sock.getsockname()
-        send = lambda data: peer.sendto(data, where)  # noqa: E731
-    else:
-        t = TcpTransport("127.0.0.1", deaf_server.getsockname()[1], timeout_s=1.0)
-        peer, _ = deaf_server.accept()
-        send = peer.sendall
+def test_a_socket_readable_with_nothing_to_read_is_waited_on_again(kind, link):
+    t, send = link(kind, 1.0)
     thief = t._poll = _ReadinessThief(t._poll, t._sock, lambda: send(b"kept"))
     try:
         send(b"first")
@@ -105,5 +109,3 @@ def test_a_socket_readable_with_nothing_to_read_is_waited_on_again(kind, deaf_se
         assert thief.waits == 2
     finally:
         thief.thief.close()
-        t.close()
-        peer.close()
