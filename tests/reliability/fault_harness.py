@@ -63,10 +63,16 @@ class Outcome:
     def motors_killed(self) -> bool | None:
         return None if self.last_state is None else bool(self.last_state["all_killed"])
 
-    def cycles_to_stop(self) -> int:
-        """Logged cycles from the injection to the last cycle of the run."""
+    def cycles_to_stop(self, since: int | None = None) -> int:
+        """Logged cycles from the injection (or from cycle ``since``) to the last of the run."""
         cycles = self.log.state["cycle"]
-        return int((cycles >= self.inject_cycle).sum())
+        return int((cycles >= (self.inject_cycle if since is None else since)).sum())
+
+    def first_failure_cycle(self) -> int | None:
+        """The first logged cycle from the injection on whose exchange failed (None: none)."""
+        cycles = self.log.state["cycle"]
+        failed = cycles[(cycles >= self.inject_cycle) & (self.log.loop["comm_fail"] > 0)]
+        return int(failed[0]) if len(failed) else None
 
     def comm_failures_after_injection(self) -> int:
         cycles = self.log.state["cycle"]

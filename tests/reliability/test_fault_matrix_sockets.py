@@ -37,9 +37,16 @@ MAX_FAIL = CFG.safety.max_comm_failures
 # count of cycles from it to the stop may include one or two cycles run before it took effect.
 SLACK = 2
 COMM_BOUND = MAX_FAIL + SLACK
-# Some corrupted replies still parse (a flipped digit) and restart the failure count; measured
-# up to 16 cycles over UDP/TCP.
-CORRUPT_BOUND = 4 * MAX_FAIL
+# A fault whose start cannot be read back (the emulator killed) counts from the first failed
+# exchange; its heartbeat is read just before it, and on a loaded machine the kill takes
+# effect some cycles later: 100 cycles is 0.1 s at 1 kHz.
+ONSET_CYCLES = 100
+# Some corrupted replies still parse (a flipped digit) and restart the failure count, so the
+# stop comes after a random number of cycles. In 112 runs over UDP and TCP (2026-12-18): median
+# 9-13, 6 % over 20, 1.2 % over 40, at most 55; each 20 further cycles leave about a fifth of
+# the runs still going, so 150 is passed less than once in 100,000 runs. A loop that never stopped
+# would run all of the faulted 1.7 s. (In virtual time, 100 starting cycles: at most 26.)
+CORRUPT_BOUND = 30 * MAX_FAIL
 # A flipped byte that still parses is caught by a plausibility check instead of the parser;
 # an amplifier bit flipped from 1 to 0 reads as a kill by the controller (a safe false alarm).
 CORRUPT_CAUSES = ("comm_failures", "heartbeat_echo", "following_error", "joint_limit",
@@ -54,6 +61,7 @@ class Fault:
     causes: tuple[str, ...] = ("comm_failures",)
     bound: int = COMM_BOUND
     emulator_survives: bool = True
+    start_read_back: bool = True  # else the bound counts from the first failed exchange
 
 
 FAULTS = {
@@ -72,7 +80,7 @@ FAULTS = {
     "close": Fault("connection closed (TCP)", pulse_faults(0.05, close_after=1),
                    tolerated=True),
     "kill-emulator": Fault("emulator process killed", kill_emulator, tolerated=False,
-                           emulator_survives=False),
+                           bound=MAX_FAIL, emulator_survives=False, start_read_back=False),
     # The amplifier bits are read before the line's #nO writes: the first cycle after the
     # PLC's scan sees the kill. The PLC is downloaded and enabled through the control socket
     # while the loop runs, so its first scan lands a cycle or two after the fault's start.
@@ -124,7 +132,12 @@ def check_tolerated(out: Outcome) -> None:
 def check_detected(out: Outcome, fault: Fault) -> None:
     assert out.exit_code == 1, out.stop_reason
     assert any(out.stop_reason.startswith(f"abort: {c}") for c in fault.causes), out.stop_reason
-    assert out.cycles_to_stop() <= fault.bound, out.cycles_to_stop()
+    if fault.start_read_back:
+        assert out.cycles_to_stop() <= fault.bound, out.cycles_to_stop()
+        return
+    first = out.first_failure_cycle()
+    assert first is not None and first - out.inject_cycle <= ONSET_CYCLES, first
+    assert out.cycles_to_stop(first) <= fault.bound, out.cycles_to_stop(first)
 
 
 def check_slow(out: Outcome, fault: Fault) -> None:
