@@ -118,8 +118,7 @@ class Transport(ABC):
         (``codec.plain_lines``) instead of going through the assembler's layers; any other
         reply is read on and parsed exactly as ``query`` does."""
         data = _line_data(line)
-        if self._closed:
-            raise PmacCommError("transport is closed")
+        self._check_open()
         self.counters.exchanges += 1
         try:
             if not self._plain_acked:
@@ -168,10 +167,13 @@ class Transport(ABC):
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # -- the one place where failures are counted, retried and recovered from --------------
-    def _run(self, attempt, idempotent: bool):
+    # -- where failures are counted, retried (_run) and recovered from (_failed, cycle's too) --
+    def _check_open(self) -> None:
         if self._closed:
             raise PmacCommError("transport is closed")
+
+    def _run(self, attempt, idempotent: bool):
+        self._check_open()
         tries = 1 + (self.retries if idempotent and self.retry_reads else 0)
         for n in range(tries):
             self.counters.exchanges += 1
