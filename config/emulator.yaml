@@ -111,6 +111,7 @@ loop:                        # required
     gc_freeze: true     # gc.freeze() + gc.disable() after start-up; default true
     timer_slack_ns: 1   # ns, >= 1: PR_SET_TIMERSLACK for the loop thread; null = leave as is; default 1
     slice_us: 100       # us, 100..100000: the loop thread's EEVDF time slice (Linux >= 6.12, no privileges needed); null = leave as is; default 100
+    cpu_latency_us: 0   # us: the CPU wake-up latency requested of PM QoS (/dev/cpu_dma_latency) while the loop runs; 0 = idle CPUs poll, never halt (a halted VM CPU wakes late); needs write access to the device (root); null = leave as is; default 0
 
 transport:                   # required
   # url (required): tcp://host:port | udp://host:port | serial:///dev/ttyX?baud=38400 (baud: one

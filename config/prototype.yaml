@@ -93,6 +93,7 @@ loop:                        # required
     gc_freeze: true          # gc.freeze() + gc.disable() after start-up; default true
     timer_slack_ns: 1        # ns, PR_SET_TIMERSLACK of the loop thread, >= 1; null = leave as is; default 1
     slice_us: 100            # us, the loop thread's EEVDF time slice, 100..100000 (Linux >= 6.12, no privileges needed); null = leave as is; default 100
+    cpu_latency_us: 0        # us, the CPU wake-up latency requested of PM QoS (/dev/cpu_dma_latency) while the loop runs: 0 = idle CPUs poll, no C-state exit in a cycle; the unit grants the device to umac; null = leave as is; default 0
 
 transport:                   # required
   # url (required): tcp://host:port | udp://host:port | serial:///dev/ttyX?baud=N (baud one of

@@ -290,6 +290,8 @@ class RealtimeConfig:
     timer_slack_ns: int | None = key(optional(integer(1)), default=1)
     slice_us: int | None = key(optional(integer(100, 100000, why="the kernel's bounds")),
                                default=100)
+    # PM QoS request held while the loop runs: 0 keeps idle CPUs polling, not halting.
+    cpu_latency_us: int | None = key(optional(integer(0, 2_000_000_000)), default=0)
 
 
 @dataclass(frozen=True)

@@ -224,7 +224,8 @@ def test_sched_fifo_probe_leaves_the_process_as_it_was():
 def test_every_probe_gives_one_line():
     found = obstacles.find_obstacles(RealtimeOptions())
     assert [f.name for f in found][1:] == ["memory locking", "CPU frequency", "cores",
-                                            "timer slack", "time slice", "swap", "kernel"]
+                                            "timer slack", "time slice", "CPU idle", "swap",
+                                            "kernel"]
     assert all(f.text and "\n" not in f.text for f in found)
 
 
@@ -237,6 +238,32 @@ def test_time_slice_finding():
     for old_kernel in (lambda: 0, lambda: (_ for _ in ()).throw(OSError("ENOSYS"))):
         f = obstacles.time_slice(left, old_kernel)
         assert f.ok and "Linux >= 6.12" in f.text
+
+
+def _idle_states(root, *states):
+    for i, (name, latency) in enumerate(states):
+        d = root / f"devices/system/cpu/cpu0/cpuidle/state{i}"
+        d.mkdir(parents=True)
+        (d / "name").write_text(name + "\n")
+        (d / "latency").write_text(f"{latency}\n")
+    return root
+
+
+def test_cpu_idle_finding(tmp_path):
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    halting = _idle_states(tmp_path / "vm", ("POLL", 0), ("haltpoll idle", 1))
+    f = obstacles.cpu_idle(RealtimeOptions(cpu_latency_us=0), halting, device)
+    assert f == obstacles.Finding("CPU idle", True, "deepest idle state haltpoll idle (exit "
+                                  "latency 1 us); the loop requests 0 us while it runs")
+    f = obstacles.cpu_idle(RealtimeOptions(cpu_latency_us=None), halting, device)
+    assert not f.ok and "left as is" in f.text and "cpu_latency_us: 0" in f.text
+    f = obstacles.cpu_idle(RealtimeOptions(cpu_latency_us=1), halting, device)
+    assert not f.ok and "still allows" in f.text
+    f = obstacles.cpu_idle(RealtimeOptions(cpu_latency_us=0), halting, tmp_path / "missing")
+    assert not f.ok and "would be refused" in f.text and "umac-ctrl.service" in f.text
+    for polling in (_idle_states(tmp_path / "poll", ("POLL", 0)), tmp_path / "none"):
+        assert obstacles.cpu_idle(RealtimeOptions(cpu_latency_us=None), polling, device).ok
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs")

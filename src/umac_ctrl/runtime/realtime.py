@@ -13,8 +13,10 @@ import os
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from umac_ctrl.runtime.affinity import AUTO, resolve_cpu
+from umac_ctrl.runtime.cpulatency import DEVICE, LatencyRequest
 from umac_ctrl.runtime.libc import libc as _libc
 from umac_ctrl.runtime.timeslice import MAX_SLICE_NS, MIN_SLICE_NS, set_slice_ns
 
@@ -38,6 +40,7 @@ class RealtimeOptions:
     gc_freeze: bool = True
     timer_slack_ns: int | None = None
     slice_us: int | None = None
+    cpu_latency_us: int | None = None
 
     @classmethod
     def from_config(cls, realtime) -> RealtimeOptions:
@@ -52,6 +55,9 @@ class RealtimeOptions:
                 None if realtime.timer_slack_ns is None else int(realtime.timer_slack_ns)
             ),
             slice_us=None if realtime.slice_us is None else int(realtime.slice_us),
+            cpu_latency_us=(
+                None if realtime.cpu_latency_us is None else int(realtime.cpu_latency_us)
+            ),
         )
 
 
@@ -190,6 +196,18 @@ def _time_slice(setup: RealtimeSetup, slice_us: int) -> None:
         setup._undo.append(lambda: set_slice_ns(old))
 
 
+def _cpu_latency(setup: RealtimeSetup, latency_us: int, device: Path) -> None:
+    what = f"CPU wake-up latency {latency_us} us"
+    try:
+        request = LatencyRequest(latency_us, device)
+    except OSError as exc:
+        setup._refuse(what, f"{exc.strerror or exc} (needs write access to {device}: root, "
+                            "or a udev rule for the service's group)")
+        return
+    setup.applied.append(what)
+    setup._undo.append(request.release)
+
+
 def _gc_freeze(setup: RealtimeSetup) -> None:
     was_enabled = gc.isenabled()
     # Collect once so that start-up garbage is not frozen, then move the survivors out of the
@@ -207,9 +225,12 @@ def _gc_freeze(setup: RealtimeSetup) -> None:
     setup._undo.append(undo)
 
 
-def apply_realtime(options: RealtimeOptions) -> RealtimeSetup:
-    """Apply ``options`` to the calling thread/process; never raises for lack of privilege."""
+def apply_realtime(options: RealtimeOptions, latency_device: Path = DEVICE) -> RealtimeSetup:
+    """Apply ``options`` to the calling thread/process; never raises for lack of privilege.
+    The CPU-latency request goes to ``latency_device`` (umac_ctrl.runtime.cpulatency)."""
     setup = RealtimeSetup()
+    if options.cpu_latency_us is not None:
+        _cpu_latency(setup, options.cpu_latency_us, latency_device)
     if options.timer_slack_ns is not None:
         _timer_slack(setup, options.timer_slack_ns)
     if options.slice_us is not None:

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from umac_ctrl.runtime.cpulatency import DEVICE
 from umac_ctrl.runtime.realtime import RealtimeOptions, fifo_refusal
 from umac_ctrl.runtime.timeslice import slice_ns
 
@@ -154,6 +155,44 @@ def time_slice(opts: RealtimeOptions, current: Callable[[], int] = slice_ns) -> 
     return Finding("time slice", True, f"{now // 1000} us now; the loop sets {opts.slice_us} us")
 
 
+def _deepest_idle_state(sys_root: Path) -> tuple[str, int] | None:
+    """The name and exit latency (µs) of CPU 0's deepest cpuidle state, None without any."""
+    found = None
+    for state in sorted((sys_root / "devices/system/cpu/cpu0/cpuidle").glob("state[0-9]*")):
+        try:
+            latency = int((state / "latency").read_text())
+            name = (state / "name").read_text().strip()
+        except (OSError, ValueError):
+            continue
+        if found is None or latency >= found[1]:
+            found = name, latency
+    return found
+
+
+def cpu_idle(opts: RealtimeOptions, sys_root: Path = Path("/sys"),
+             device: Path = DEVICE) -> Finding:
+    """Whether an idle CPU may halt in a cycle (umac_ctrl.runtime.cpulatency): a VM's halted
+    CPU waits for its host to run it again, a PC's for its C-state to exit."""
+    deepest = _deepest_idle_state(sys_root)
+    if deepest is None or deepest[0] == "POLL":
+        return Finding("CPU idle", True, "no idle state but polling (or no cpuidle driver, "
+                                         "whose halt no request changes; idle=poll would)")
+    state = f"deepest idle state {deepest[0]} (exit latency {deepest[1]} us)"
+    if opts.cpu_latency_us is None:
+        return Finding("CPU idle", False, f"{state}, left as is: a wake-up may wait for it; "
+                                          "set loop.realtime.cpu_latency_us: 0")
+    if opts.cpu_latency_us >= deepest[1]:
+        return Finding("CPU idle", False, f"{state}, which the loop's request of "
+                                          f"{opts.cpu_latency_us} us still allows: set "
+                                          "loop.realtime.cpu_latency_us: 0")
+    if not os.access(device, os.W_OK):
+        return Finding("CPU idle", False, f"{state}; the loop's request of "
+                                          f"{opts.cpu_latency_us} us would be refused: grant "
+                                          f"write access to {device} (as {UNIT} does)")
+    return Finding("CPU idle", True, f"{state}; the loop requests {opts.cpu_latency_us} us "
+                                     "while it runs")
+
+
 def swap(opts: RealtimeOptions, proc: Path = Path("/proc")) -> Finding:
     try:
         devices = (proc / "swaps").read_text().splitlines()[1:]
@@ -187,4 +226,4 @@ def kernel(sys_root: Path = Path("/sys")) -> Finding:
 def find_obstacles(opts: RealtimeOptions) -> list[Finding]:
     """Every probe of this module, in the order printed."""
     return [sched_fifo(opts), memlock(opts), governor(), cores(opts), timer_slack(opts),
-            time_slice(opts), swap(opts), kernel()]
+            time_slice(opts), cpu_idle(opts), swap(opts), kernel()]
