@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from hil_sim.framing import format_value
@@ -372,10 +373,13 @@ class Interpreter:
         return self.state.motor(port.motor)
 
     def _not_running(self, port: Port) -> None:
-        # A motor is in one coordinate system at most: refused if that one runs a program.
-        for cs in self.state.cs.values():
-            if cs.runner is not None and port.motor in cs.axes:
-                raise CommandError(1)
+        if port.motor in self.running_motors():
+            raise CommandError(1)
+
+    def running_motors(self) -> set[int]:
+        """The motors of the coordinate systems that run a program (a motor is in one at
+        most), which refuse a command of their own."""
+        return {n for cs in self.state.cs.values() if cs.runner is not None for n in cs.axes}
 
 
 def _parse_mdef(sc: Scanner) -> MDef:
@@ -572,7 +576,11 @@ def _m_open_loop(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> No
 def open_loop(it: Interpreter, port: Port, value: float) -> None:
     """``#nO{value}`` once its value is read: the addressed motor to open loop at value %."""
     it._not_running(port)
-    m = it._motor(port)
+    set_open_loop(it._motor(port), value)
+
+
+def set_open_loop(m: Motor, value: float) -> None:
+    """What ``#nO{value}`` does to motor ``m`` once permitted."""
     m.jog_dir, m.jog_target = 0, None
     m.mode = _OPEN_LOOP
     m.cmd_vel = m.cmd_acc = 0.0
@@ -599,16 +607,22 @@ def _m_home(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
     m.home_complete = True
 
 
-def _m_position(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
-    out.append(format_value(it._motor(port).actual))
+# What ``#nP``, ``#nV`` and ``#nF`` print of the addressed motor, in counts (hil_sim.plans
+# reads the same).
+MOTOR_VALUES: dict[str, Callable[[Motor], float]] = {
+    "P": attrgetter("actual"),
+    "V": attrgetter("velocity"),
+    "F": attrgetter("following_error"),
+}
 
 
-def _m_velocity(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
-    out.append(format_value(it._motor(port).velocity))
+def _motor_value(letter: str) -> Handler:
+    value = MOTOR_VALUES[letter]
 
+    def handler(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
+        out.append(format_value(value(it._motor(port))))
 
-def _m_following(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
-    out.append(format_value(it._motor(port).following_error))
+    return handler
 
 
 def _m_status(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
@@ -625,9 +639,9 @@ _MOTOR_CMDS: dict[str, Handler] = {
     "O": _m_open_loop,
     "K": _m_kill,
     "H": _m_home,
-    "P": _m_position,
-    "V": _m_velocity,
-    "F": _m_following,
+    "P": _motor_value("P"),
+    "V": _motor_value("V"),
+    "F": _motor_value("F"),
     "?": _m_status,
 }
 

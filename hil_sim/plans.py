@@ -23,22 +23,25 @@ import re
 from collections import deque
 from collections.abc import Callable
 
+from hil_sim.framing import format_value
 from hil_sim.interpreter import (
-    _MOTOR_CMDS,
     HOST_DATA_ERRORS,
+    MOTOR_VALUES,
     CommandError,
     Interpreter,
     Port,
-    open_loop,
+    set_open_loop,
 )
 from hil_sim.memory import MOTOR_BLOCK, REG_STATUS1
-from hil_sim.plc import VAR_LIMITS, PmacSyntaxError, Scanner
+from hil_sim.plc import VAR_LIMITS, PmacSyntaxError
 from hil_sim.state import MAX_MOTORS, N_MOTORS, ST1_AMP_ENABLED, MDef, MotorMode
 
 MAX_PLANS = 256  # shapes remembered; a host sending ever new shapes only refills the cache
 # A number written by '=' or '#nO': the interpreter reads the same characters as its value,
-# unless an exponent or an operator follows, which the compiler refuses.
-_SLOT = re.compile(r"(?<=[=Oo])(-?(?:[0-9]+\.?[0-9]*|\.[0-9]+))")
+# unless an exponent or an operator follows, which the compiler refuses. The letter is matched,
+# not looked behind for: then the regex engine scans for it instead of trying every position
+# (half the cost of the split).
+_SLOT = re.compile(r"([=Oo])(-?(?:[0-9]+\.?[0-9]*|\.[0-9]+))")
 _HOLE = "\x00"  # a slot in the joined shape text
 _BLANK = " \t"  # what the interpreter's scanner skips between tokens
 _OPERATORS = "+-*/%&|^"  # would carry a written value on into an expression
@@ -53,6 +56,10 @@ _AMP_BITS = {
 
 Step = Callable[[Port, list[str], list[str]], None]
 Result = tuple[list[str], int | None]
+# What the compiler reads, before steps are made of it: (kind, number or read letter, slot).
+Op = tuple[str, int | str, int]
+_ADDRESS, _OPEN, _READ = "#", "O", "read"  # the motor commands, made into one step per run
+_MOTOR_OPS = (_ADDRESS, _OPEN, _READ)
 
 
 class Plan:
@@ -91,8 +98,10 @@ class PlanCache:
         it = self.interpreter
         if it.state.open_buffer is not None:
             return it.run_line(port, line)
-        parts = _SLOT.split(line)
-        shape = tuple(parts[0::2])
+        parts = _SLOT.split(line)  # text, letter, number, text, letter, number, …, text
+        values = parts[2::3]
+        del parts[2::3]
+        shape = tuple(parts)
         try:
             plan = self._plans[shape]
         except KeyError:
@@ -101,15 +110,17 @@ class PlanCache:
             plan = self._plans[shape] = compile_shape(shape, it)
         if plan is None:
             return it.run_line(port, line)
-        return plan.run(port, line, parts[1::2])
+        return plan.run(port, line, values)
 
 
 def compile_shape(shape: tuple[str, ...], it: Interpreter) -> Plan | None:
-    """The plan of a shape (texts between slots), or None when it is outside the grammar."""
+    """The plan of a shape (the texts between slots, each slot's letter between them), or None
+    when it is outside the grammar."""
     if any(_HOLE in part for part in shape):
         return None
+    text = "".join(part + _HOLE if i % 2 else part for i, part in enumerate(shape))
     try:
-        steps = _Compiler(_HOLE.join(shape).upper(), it).steps()
+        steps = _Compiler(text.upper(), it).steps()
     except ValueError:  # a number int() refuses: the interpreter says what to answer
         return None
     return None if steps is None else Plan(steps, it.core.events)
@@ -143,17 +154,17 @@ class _Compiler:
         return None
 
     def steps(self) -> list[Step] | None:
-        out: list[Step] = []
+        ops: list[Op] = []
         while True:
             self._blank()
             if self.i >= len(self.s):
-                return out
-            step = self._command()
-            if step is None:
+                return _steps(self.it, ops)
+            op = self._command()
+            if op is None:
                 return None
-            out.append(step)
+            ops.append(op)
 
-    def _command(self) -> Step | None:
+    def _command(self) -> Op | None:
         s, c = self.s, self.s[self.i]
         after = s[self.i + 1 : self.i + 2]
         if c == "#":
@@ -165,20 +176,20 @@ class _Compiler:
             self._blank()
             if s.startswith("-", self.i):  # '#n->': an axis definition
                 return None
-            return _address(n)
+            return _ADDRESS, n, 0
         if c in "PIM" and "0" <= after <= "9":
             self.i += 1
             return self._variable(c)
         if c == "O":
             self.i += 1
             k = self._take_slot()
-            return None if k is None else _open_loop(self.it, k)
+            return None if k is None else (_OPEN, 0, k)
         if c in "PVF" and after in _ENDS_LETTER:
             self.i += 1
-            return _motor_read(self.it, c)
+            return _READ, c, 0
         return None
 
-    def _variable(self, letter: str) -> Step | None:
+    def _variable(self, letter: str) -> Op | None:
         n = self._digits()
         if n is None or n >= VAR_LIMITS[letter]:
             return None
@@ -187,7 +198,7 @@ class _Compiler:
         if nxt in (".", "-"):  # a range, an M-variable definition, or nonsense
             return None
         if nxt != "=":
-            return _read_m(self.it, n) if letter == "M" else _read(self.it, letter, n)
+            return letter, n, 0
         if letter != "P":
             return None
         self.i += 1
@@ -197,13 +208,59 @@ class _Compiler:
         self._blank()
         if self.s[self.i : self.i + 1] in tuple(_OPERATORS):
             return None
-        return _write_p(self.it, n, k)
+        return "P=", n, k
 
 
 # ---------------------------------------------------------------------- steps
-def _address(n: int) -> Step:
+def _steps(it: Interpreter, ops: list[Op]) -> list[Step]:
+    """The steps of ``ops``: each run of motor commands (``#n``, ``O{v}``, ``P``, ``V``,
+    ``F``) and each run of M-variable reads becomes one step, as a call per command is most of
+    what a command costs; every other op one step."""
+    steps: list[Step] = []
+    i = 0
+    while i < len(ops):
+        kind = ops[i][0]
+        j = i + 1
+        if kind in _MOTOR_OPS or kind == "M":
+            group = _MOTOR_OPS if kind in _MOTOR_OPS else ("M",)
+            while j < len(ops) and ops[j][0] in group:
+                j += 1
+        run = ops[i:j]
+        if kind in _MOTOR_OPS:
+            steps.append(_motor_commands(it, run))
+        elif kind == "M":
+            steps.append(_read_ms(it, [n for _kind, n, _k in run]))
+        elif kind == "P=":
+            steps.append(_write_p(it, run[0][1], run[0][2]))
+        else:
+            steps.append(_read(it, kind, run[0][1]))
+        i = j
+    return steps
+
+
+def _motor_commands(it: Interpreter, run: list[Op]) -> Step:
+    """``#n``, ``O{v}`` and ``P``/``V``/``F`` reads of the addressed motor, in their order, as
+    the interpreter runs them (hil_sim.interpreter ``open_loop``, ``MOTOR_VALUES``)."""
+    st = it.state
+    motors, motor = st.motors, st.motor
+    items = [(kind, n if kind == _ADDRESS else (MOTOR_VALUES[n] if kind == _READ else k))
+             for kind, n, k in run]
+    opens = any(kind == _OPEN for kind, _n, _k in run)
+
     def step(port: Port, values: list[str], out: list[str]) -> None:
-        port.motor = n
+        running = it.running_motors() if opens else None  # no command here starts or stops one
+        for kind, arg in items:
+            if kind is _ADDRESS:
+                port.motor = arg
+                continue
+            m = motors.get(port.motor) or motor(port.motor)
+            if kind is _READ:
+                out.append(format_value(arg(m)))
+            else:
+                value = _slot_value(values[arg])
+                if port.motor in running:  # type: ignore[operator]
+                    raise CommandError(1)
+                set_open_loop(m, value)
 
     return step
 
@@ -217,20 +274,26 @@ def _read(it: Interpreter, letter: str, n: int) -> Step:
     return step
 
 
-def _read_m(it: Interpreter, n: int) -> Step:
+def _read_ms(it: Interpreter, ns: list[int]) -> Step:
+    """Reads of M-variables ``ns``; those defined as a motor's amplifier-enabled bit are read
+    from the motor's mode without building its status word."""
     st, text, motors = it.state, it.var_text, it.state.motors
     killed = MotorMode.KILLED
-    seen: list = [None, None]  # the definition last looked up and its motor (hashing costs)
+    # Per read: the definition last looked up and its motor (hashing a definition costs).
+    seen = [[n, None, None] for n in ns]
 
     def step(port: Port, values: list[str], out: list[str]) -> None:
-        d = st.mdefs.get(n)
-        if d is not seen[0]:
-            seen[:] = d, _AMP_BITS.get(d)  # type: ignore[arg-type]
-        motor = seen[1]
-        if motor is None:
-            out.append(text(port, "M", n))
-        else:
-            out.append("0" if motors[motor].mode is killed else "1")
+        mdefs = st.mdefs
+        for item in seen:
+            n = item[0]
+            d = mdefs.get(n)
+            if d is not item[1]:
+                item[1], item[2] = d, _AMP_BITS.get(d)  # type: ignore[arg-type]
+            amp = item[2]
+            if amp is None:
+                out.append(text(port, "M", n))
+            else:
+                out.append("0" if motors[amp].mode is killed else "1")
 
     return step
 
@@ -249,25 +312,5 @@ def _write_p(it: Interpreter, n: int, k: int) -> Step:
 
     def step(port: Port, values: list[str], out: list[str]) -> None:
         set_var(port, "P", n, _slot_value(values[k]))
-
-    return step
-
-
-def _motor_read(it: Interpreter, letter: str) -> Step:
-    """The interpreter's own handler of ``P``, ``V`` or ``F`` for the addressed motor, so that
-    a plan and the interpreter cannot differ in what a motor command does."""
-    handler, nothing = _MOTOR_CMDS[letter], Scanner("")  # they read nothing after the letter
-
-    def step(port: Port, values: list[str], out: list[str]) -> None:
-        handler(it, port, nothing, out)
-
-    return step
-
-
-def _open_loop(it: Interpreter, k: int) -> Step:
-    """``O{v}`` through the interpreter's own ``open_loop``, on the slot's value."""
-
-    def step(port: Port, values: list[str], out: list[str]) -> None:
-        open_loop(it, port, _slot_value(values[k]))
 
     return step

@@ -235,6 +235,7 @@ class EmulatorServer:
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
         sync, rhythm = self.emulator.sync, self._rhythm
+        handlers: dict[str, Any] = {}  # kind -> self._on_<kind>, looked up once
         while not self._stopping:
             # In the host's turn the due ticks wait (a request that comes runs them first).
             now = time.monotonic()
@@ -253,7 +254,10 @@ class EmulatorServer:
                 if kind in _HOST_REQUESTS:
                     rhythm.arrived(time.monotonic())
                     served = True
-                getattr(self, f"_on_{kind}")(key.fileobj, conn)
+                on = handlers.get(kind)
+                if on is None:
+                    on = handlers[kind] = getattr(self, f"_on_{kind}")
+                on(key.fileobj, conn)
             if served and self.beside_host:
                 self._served_at = time.monotonic()
             elif served:
@@ -429,13 +433,10 @@ class EmulatorServer:
         session, link = peer
         reply = self.emulator.handle_on(session, packet, arrival(ancdata))
         out = self.injector.apply(reply, link)
-
-        def send(o: Any = out) -> None:
-            for p in o.packets:
-                with contextlib.suppress(OSError):
-                    sock.sendto(p, addr)
-
-        self._schedule(out.delay_s, send)
+        if out.delay_s > 0.0:
+            self._schedule(out.delay_s, lambda: _send_udp(sock, out.packets, addr))
+        else:  # every cycle's path: no closure, no schedule
+            _send_udp(sock, out.packets, addr)
 
     # ------------------------------------------------------------------ serial
     def _on_pty(self, fd: int, _conn: Any) -> None:
@@ -525,3 +526,12 @@ class EmulatorServer:
         if cmd == "command":
             return {"reply": emu.command(str(req["line"])).decode("latin-1")}
         raise ValueError(f"unknown cmd {cmd!r}; known: state, faults, push, offset, command")
+
+
+def _send_udp(sock: socket.socket, packets: list[bytes], addr: Any) -> None:
+    for p in packets:
+        # Not contextlib.suppress: its three calls cost more than the send, every cycle.
+        try:  # noqa: SIM105
+            sock.sendto(p, addr)
+        except OSError:  # a peer gone or a full buffer: a datagram lost, as on the wire
+            pass
