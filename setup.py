@@ -1,7 +1,8 @@
-"""The one compiled part: umac_ctrl._dynamics, the emulated plant's right-hand side.
+"""The compiled parts: umac_ctrl._dynamics, the mechanism's kernels (the emulated plant's
+right-hand side, the nominal model), and umac_ctrl._iftstsmc, one controller step.
 
-Everything else is in pyproject.toml. The extension is optional: without a C compiler the
-install still succeeds and the plant runs its Python kernel (the same results, slower).
+Everything else is in pyproject.toml. The extensions are optional: without a C compiler the
+install still succeeds and the Python kernels run (the same results, slower).
 -ffp-contract=off keeps every multiply and add a separate IEEE operation, as in Python, so
 that the compiled kernel gives the Python kernel's results bit for bit.
 """
@@ -15,6 +16,12 @@ setup(
             ["src/umac_ctrl/_dynamics.c"],
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
-        )
+        ),
+        Extension(
+            "umac_ctrl._iftstsmc",
+            ["src/umac_ctrl/_iftstsmc.c"],
+            extra_compile_args=["-O2", "-ffp-contract=off"],
+            optional=True,
+        ),
     ]
 )

@@ -1,4 +1,5 @@
-"""The compiled mechanism kernels (src/umac_ctrl/_dynamics.c), or None without them.
+"""The compiled kernels, or None without them: the mechanism's (src/umac_ctrl/_dynamics.c)
+and one IFTSTSMC step's (src/umac_ctrl/_iftstsmc.c).
 
 setup.py builds them where the install has a C compiler; where it has none, the install
 still succeeds and every caller runs the Python kernels, which give the same bits, slower.
@@ -13,3 +14,9 @@ try:
     from umac_ctrl import _dynamics as kernels
 except ImportError:
     kernels = None
+
+law_kernels: ModuleType | None
+try:
+    from umac_ctrl import _iftstsmc as law_kernels
+except ImportError:
+    law_kernels = None

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
+from umac_ctrl.compiled import law_kernels
 from umac_ctrl.control import gains as g
 from umac_ctrl.control.elementwise import ARRAY, EXACT, Ops, sign
 from umac_ctrl.control.ftstsmc import W_LAW_DOC, W_LAWS
@@ -120,17 +122,31 @@ class Iftstsmc(TwistingController):
                 if self._paper_adapt else [self.dt * x for x in p["gamma"]])
         self._set_rows(list(zip(p["k1"], p["k2"], p["k3"], p["k4"], p["alpha"], p["beta"],
                                 p["eps"], rate, strict=True)))
+        self._packed_rows = struct.pack(f"{8 * self.n}d", *(x for r in self._rows for x in r))
         self._wnorm = self._rbf.norms()
+        self._kernel = law_kernels  # None: the Python floats (the reference) every step
 
     def _law(self, q, dq, e, de, ddq):
-        dt, uniform, paper = self.dt, self._uniform, self._paper_adapt
-        fhat = self._rbf.activate(q, dq)
-        v, s_k, a_k, w_next, coef = iftstsmc_floats(e, de, ddq, self._w, fhat, self._rows, dt,
-                                                    uniform, paper)
+        dt, uniform, paper, rbf = self.dt, self._uniform, self._paper_adapt, self._rbf
+        out = None if self._kernel is None else self._kernel.step(
+            q, dq, e, de, ddq, self._w, rbf.weight_lists, self._packed_rows,
+            rbf.packed_centres, rbf.packed_joints, dt, uniform, paper, self._leak_floats,
+            self._w_max_floats)
+        if out is None:  # no compiler at install, or a value for which Python raises
+            fhat = rbf.activate(q, dq)
+            v, s_k, a_k, w_next, coef = iftstsmc_floats(e, de, ddq, self._w, fhat, self._rows,
+                                                        dt, uniform, paper)
+            wnorm = None
+        else:  # the same three parts in one call, bit for bit
+            v, s_k, a_k, w_next, fhat, weights, wnorm = out
         self.terms.fhat[:] = fhat
         self.terms.wnorm[:] = self._wnorm
         self._advance(s_k, a_k, w_next)
-        self._wnorm = self._rbf.adapt(coef, self._leak_floats, self._w_max_floats)
+        if wnorm is None:
+            self._wnorm = rbf.adapt(coef, self._leak_floats, self._w_max_floats)
+        else:
+            rbf.take_weights(weights)
+            self._wnorm = wnorm
         return v
 
     def batch_state(self, runs: int) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import math
+import struct
 from functools import reduce
 from itertools import repeat
 from operator import add, mul
@@ -168,11 +169,24 @@ class RbfJoints:
                                 strict=True))
         self._w = self._w0.tolist()  # Ŵ, joint-major: n lists of m floats
         self._h = [[0.0] * m for _ in range(n)]
+        # The constants as the compiled step reads them (umac_ctrl._iftstsmc), packed once.
+        self.packed_centres = struct.pack(f"{2 * m}d", *(c for pair in self._centres
+                                                           for c in pair))
+        self.packed_joints = struct.pack(f"{4 * n}d", *(x for j in self._joints for x in j))
 
     @property
     def weights(self) -> np.ndarray:
         """Ŵ as a new (n, m) array."""
         return np.array(self._w)
+
+    @property
+    def weight_lists(self) -> list[list[float]]:
+        """Ŵ itself, n lists of m floats (not a copy): what the compiled step reads."""
+        return self._w
+
+    def take_weights(self, lists: list[list[float]]) -> None:
+        """Ŵ = ``lists`` (n lists of m floats), as the compiled step returns them."""
+        self._w = lists
 
     def set_weights(self, weights: np.ndarray) -> None:
         """Ŵ = ``weights`` (n, m)."""
