@@ -8,9 +8,11 @@ list of steps, and every later line of that shape runs the steps on its own numb
 Only a small grammar is planned, chosen so that every line of a planned shape parses the same
 way in the interpreter whatever its numbers: ``#n``; the addressed motor's ``O{v}``, ``P``,
 ``V``, ``F``; reads of ``Pn``, ``In``, ``Mn``; writes ``Pn={v}``; ``{v}`` a plain decimal
-number. A plan keeps the parsing, not the meaning: its steps call the interpreter's own motor
-command handlers and variable accessors, which look everything up when they run (the addressed
-motor, M-variable definitions, variables), so a plan stays valid when the state changes.
+number. A plan keeps the parsing, not the meaning: its steps call what the interpreter's own
+handlers call (``set_open_loop``, ``running_motors``, ``MOTOR_VALUES``, the variable
+accessors), and look everything up when they run (the addressed motor, M-variable definitions,
+variables), so a plan stays valid when the state changes. A run of motor commands is one step,
+and so is a run of M-variable reads: a call per command was most of what a command cost.
 Anything else — and every line while a buffer is open, which stores lines instead of running
 them — goes to the interpreter (hil_sim.interpreter), the reference: tests/emulator/
 test_plans.py checks that both give the same replies and leave the same state.
