@@ -14,12 +14,14 @@ setup(
         Extension(
             "umac_ctrl._dynamics",
             ["src/umac_ctrl/_dynamics.c"],
+            depends=["src/umac_ctrl/_floats.h"],
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         ),
         Extension(
             "umac_ctrl._iftstsmc",
             ["src/umac_ctrl/_iftstsmc.c"],
+            depends=["src/umac_ctrl/_floats.h"],
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         ),

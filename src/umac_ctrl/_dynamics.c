@@ -18,8 +18,7 @@
  *   params: the bytes of hil_sim.plant.kernel_params(coefficients), N_PARAMS doubles in the
  *   order of struct Params; x: 12 floats [q, dq]; tau, dist: 6 floats; t_in: 2 floats.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_floats.h"
 #include <math.h>
 #include <string.h>
 
@@ -189,27 +188,6 @@ static void rhs(const Params *c, double t, const double *x, const double *tau,
           out + 9, err);
 }
 
-/* n floats of a sequence into v; -1 with an exception set if it is not one */
-static int floats(PyObject *seq, double *v, Py_ssize_t n, const char *what) {
-    PyObject *fast = PySequence_Fast(seq, what);
-    if (fast == NULL) return -1;
-    if (PySequence_Fast_GET_SIZE(fast) != n) {
-        PyErr_Format(PyExc_ValueError, "%s: expected %zd values", what, n);
-        Py_DECREF(fast);
-        return -1;
-    }
-    PyObject **items = PySequence_Fast_ITEMS(fast);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        v[i] = PyFloat_AsDouble(items[i]);
-        if (v[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(fast);
-            return -1;
-        }
-    }
-    Py_DECREF(fast);
-    return 0;
-}
-
 /* The bytes of a packed parameter struct into out; -1 with TypeError if obj is not one. */
 static int params(PyObject *obj, void *out, size_t size, const char *packer) {
     if (!PyBytes_Check(obj) || PyBytes_GET_SIZE(obj) != (Py_ssize_t)size) {
@@ -237,17 +215,7 @@ static PyObject *py_rhs(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     int err = 0;
     rhs(&c, t, x, tau, t_in, dist, out, &err);
     if (err) Py_RETURN_NONE;  /* the caller runs the Python code, which raises */
-    PyObject *list = PyList_New(12);
-    if (list == NULL) return NULL;
-    for (int i = 0; i < 12; i++) {
-        PyObject *f = PyFloat_FromDouble(out[i]);
-        if (f == NULL) {
-            Py_DECREF(list);
-            return NULL;
-        }
-        PyList_SET_ITEM(list, i, f);
-    }
-    return list;
+    return float_list(out, 12);
 }
 
 static PyObject *py_side(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {

@@ -17,9 +17,7 @@
  *   rows: n × (k1, k2, k3, k4, alpha, beta, eps, rate) and centres: m × (c0, c1) and joints:
  *   n × (q̄, Δq, v̄, −2b²), each packed as doubles; uniform, paper: the law's two switches.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
-#include <errno.h>
+#include "_floats.h"
 #include <math.h>
 
 #define MAX_JOINTS 32
@@ -43,38 +41,12 @@ static double sign(double x) {
     return (double)((x > 0.0) - (x < 0.0));
 }
 
-static int floats(PyObject *list, double *out, Py_ssize_t n) {
-    if (!PyList_Check(list) || PyList_GET_SIZE(list) != n) {
-        PyErr_Format(PyExc_TypeError, "expected a list of %zd floats", n);
-        return -1;
-    }
-    for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = PyFloat_AsDouble(PyList_GET_ITEM(list, i));
-        if (out[i] == -1.0 && PyErr_Occurred()) return -1;
-    }
-    return 0;
-}
-
 static const double *packed(PyObject *obj, Py_ssize_t count, const char *name) {
     if (!PyBytes_Check(obj) || PyBytes_GET_SIZE(obj) != count * (Py_ssize_t)sizeof(double)) {
         PyErr_Format(PyExc_TypeError, "%s: expected %zd packed doubles", name, count);
         return NULL;
     }
     return (const double *)PyBytes_AS_STRING(obj);
-}
-
-static PyObject *to_list(const double *x, Py_ssize_t n) {
-    PyObject *list = PyList_New(n);
-    if (list == NULL) return NULL;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *f = PyFloat_FromDouble(x[i]);
-        if (f == NULL) {
-            Py_DECREF(list);
-            return NULL;
-        }
-        PyList_SET_ITEM(list, i, f);
-    }
-    return list;
 }
 
 static PyObject *py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
@@ -100,12 +72,12 @@ static PyObject *py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     double q[MAX_JOINTS], dq[MAX_JOINTS], e[MAX_JOINTS], de[MAX_JOINTS], ddq[MAX_JOINTS];
     double w[MAX_JOINTS], w_max[MAX_JOINTS], leak[MAX_JOINTS];
-    if (floats(args[0], q, n) || floats(args[1], dq, n) || floats(args[2], e, n)
-        || floats(args[3], de, n) || floats(args[4], ddq, n) || floats(args[5], w, n)
-        || floats(args[14], w_max, n))
+    if (floats(args[0], q, n, "q") || floats(args[1], dq, n, "dq") || floats(args[2], e, n, "e")
+        || floats(args[3], de, n, "de") || floats(args[4], ddq, n, "ddq")
+        || floats(args[5], w, n, "w") || floats(args[14], w_max, n, "w_max"))
         return NULL;
     int leaky = args[13] != Py_None;
-    if (leaky && floats(args[13], leak, n)) return NULL;
+    if (leaky && floats(args[13], leak, n, "leak")) return NULL;
     const double *rows = packed(args[7], n * ROW, "rows");
     const double *centres = packed(args[8], m * 2, "centres");
     const double *joints = packed(args[9], n * JOINT, "joints");
@@ -126,7 +98,7 @@ static PyObject *py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     double h[MAX_CENTRES];
     int err = 0;
     for (Py_ssize_t i = 0; i < n && !err; i++) {
-        if (floats(PyList_GET_ITEM(weights, i), wt[i], m)) return NULL;
+        if (floats(PyList_GET_ITEM(weights, i), wt[i], m, "weights row")) return NULL;
         const double *jt = joints + JOINT * i, *r = rows + ROW * i;
         /* RbfJoints.activate */
         if (jt[1] == 0.0 || jt[2] == 0.0 || jt[3] == 0.0) {
@@ -183,15 +155,15 @@ static PyObject *py_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     PyObject *next = PyList_New(n);
     if (next == NULL) return NULL;
     for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *row = to_list(wt[i], m);
+        PyObject *row = float_list(wt[i], m);
         if (row == NULL) {
             Py_DECREF(next);
             return NULL;
         }
         PyList_SET_ITEM(next, i, row);
     }
-    PyObject *out[6] = {to_list(v, n), to_list(s_k, n), to_list(a_k, n), to_list(w_next, n),
-                        to_list(fhat, n), to_list(norms, n)};
+    PyObject *out[6] = {float_list(v, n), float_list(s_k, n), float_list(a_k, n), float_list(w_next, n),
+                        float_list(fhat, n), float_list(norms, n)};
     for (int i = 0; i < 6; i++) {
         if (out[i] == NULL) {
             for (int j = 0; j < 6; j++) Py_XDECREF(out[j]);

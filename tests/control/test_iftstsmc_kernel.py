@@ -83,12 +83,13 @@ def test_where_python_raises_the_python_code_runs_and_raises(model):
 
 
 @pytest.mark.parametrize("bad, match", [
-    (lambda a: a.__setitem__(1, [0.0] * 5), "list of 6 floats"),
+    (lambda a: a.__setitem__(1, [0.0] * 5), "dq: expected 6 values"),
     (lambda a: a.__setitem__(7, b"\x00" * 8), "rows: expected 48 packed doubles"),
-    (lambda a: a.__setitem__(6, [[0.0] * 4] * 6), "list of 5 floats"),
-    (lambda a: a.__setitem__(13, "no"), "list of 6 floats"),
+    (lambda a: a.__setitem__(6, [[0.0] * 4] * 6), "weights row: expected 5 values"),
+    (lambda a: a.__setitem__(13, "no"), "leak: expected 6 values"),
+    (lambda a: a.__setitem__(2, [None] * 6), "must be real number"),
 ])
-def test_wrong_arguments_are_a_type_error(model, bad, match):
+def test_wrong_arguments_are_refused_with_a_reason(model, bad, match):
     c, _ = pair(model)
     rbf = c._rbf
     args = [[0.0] * N] * 6 + [rbf.weight_lists, c._packed_rows, rbf.packed_centres,
