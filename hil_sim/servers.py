@@ -388,6 +388,12 @@ class EmulatorServer:
             self._schedule(out.delay_s, lambda c=conn, o=out: self._deliver_tcp(c, o))
 
     def _deliver_tcp(self, conn: _TcpConn, out: Any) -> None:
+        if out.close and conn.sock.fileno() >= 0:
+            # Reply, then close: corked, the reply leaves with the FIN. Sent apart, the host
+            # woken by the reply on this CPU could send its next request before the close, which
+            # then answers it with a reset instead of the end of the stream it can see coming.
+            with contextlib.suppress(OSError):
+                conn.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 1)
         for packet in out.packets:
             self._send_tcp(conn, packet)
         if out.close:

@@ -10,6 +10,7 @@ import pytest
 from emu_bytes import address, ends_reply, getresponse, recv_until
 
 from hil_sim.faults import FaultConfig, FaultConfigError
+from umac_ctrl.pmac.tcp import TcpTransport
 
 
 class Control:
@@ -125,6 +126,18 @@ def test_close_after_n_requests(control, served):
             s.sendall(getresponse("VER"))
             assert recv_until(s, ends_reply) == b"1.947  \r\x06"
         assert s.recv(64) == b""  # closed by the emulator
+
+
+def test_a_reply_before_a_close_arrives_with_the_end_of_the_stream(control, served):
+    # The host's next request goes out the moment the reply is read: had the close come after
+    # the reply, that request would meet a reset. Corked, the end of the stream is already
+    # there, so the transport reconnects for every request and none of them fails.
+    faults(control, close_after=1)
+    host, port = address(served.endpoints["tcp"])
+    with TcpTransport(host, port, timeout_s=2.0) as t:
+        for _ in range(50):
+            assert t.query("VER").lines == ["1.947  "]
+        assert t.counters.errors == 0
 
 
 def test_state_reports_motors_and_p_variables(control, emu):

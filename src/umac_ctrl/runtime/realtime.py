@@ -202,7 +202,7 @@ def _cpu_latency(setup: RealtimeSetup, latency_us: int, device: Path) -> None:
         request = LatencyRequest(latency_us, device)
     except OSError as exc:
         setup._refuse(what, f"{exc.strerror or exc} (needs write access to {device}: root, "
-                            "or a udev rule for the service's group)")
+                            "or the grant of config/umac-ctrl.service)")
         return
     setup.applied.append(what)
     setup._undo.append(request.release)
