@@ -9,21 +9,16 @@ that the compiled kernel gives the Python kernel's results bit for bit.
 
 from setuptools import Extension, setup
 
-setup(
-    ext_modules=[
-        Extension(
-            "umac_ctrl._dynamics",
-            ["src/umac_ctrl/_dynamics.c"],
-            depends=["src/umac_ctrl/_floats.h"],
-            extra_compile_args=["-O2", "-ffp-contract=off"],
-            optional=True,
-        ),
-        Extension(
-            "umac_ctrl._iftstsmc",
-            ["src/umac_ctrl/_iftstsmc.c"],
-            depends=["src/umac_ctrl/_floats.h"],
-            extra_compile_args=["-O2", "-ffp-contract=off"],
-            optional=True,
-        ),
-    ]
-)
+
+def kernel(name: str) -> Extension:
+    """``umac_ctrl.<name>`` from ``src/umac_ctrl/<name>.c``, built the one way both need."""
+    return Extension(
+        f"umac_ctrl.{name}",
+        [f"src/umac_ctrl/{name}.c"],
+        depends=["src/umac_ctrl/_floats.h"],
+        extra_compile_args=["-O2", "-ffp-contract=off"],
+        optional=True,
+    )
+
+
+setup(ext_modules=[kernel("_dynamics"), kernel("_iftstsmc")])
