@@ -1,8 +1,8 @@
 """The emulator beside its host on one CPU (``umac-ctrl emulator --cpu``) keeps out of the
 host's turns: it never integrates ahead after a reply, as on its own CPU it does (a real server
 with its I/O thread running, a real UDP client sending a 1-kHz cycle), but just before the
-host's turn ahead of its next request; and its servo ticks wait while the host computes and
-while it spins up to its next request."""
+host's turn ahead of its next request (in virtual time); and its servo ticks wait while the
+host computes and while it spins up to its next request."""
 
 from __future__ import annotations
 
@@ -51,12 +51,17 @@ def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> tuple[int, in
     return len(after_reply), len(integrated)
 
 
-@pytest.mark.parametrize(("beside_host", "expected"), [(False, 30), (True, 0)])
-def test_it_integrates_ahead_after_each_request_only_on_a_cpu_of_its_own(cfg, beside_host,
-                                                                           expected):
-    after_reply, integrated = _step_aheads(cfg, beside_host=beside_host)
-    assert after_reply == expected
-    assert integrated > 0  # beside the host: before its requests (a tick due in 2 of 3 gaps)
+def test_on_a_cpu_of_its_own_it_integrates_ahead_after_each_request(cfg):
+    after_reply, integrated = _step_aheads(cfg, beside_host=False)
+    assert after_reply == 30
+    assert integrated > 0
+
+
+def test_beside_its_host_it_never_integrates_ahead_after_a_reply(cfg):
+    # Whether a tick falls due in the short span before a request that it integrates ahead
+    # depends on where the real clock puts the ticks: that is checked in virtual time below.
+    after_reply, _integrated = _step_aheads(cfg, beside_host=True)
+    assert after_reply == 0
 
 
 @pytest.fixture
