@@ -11,6 +11,7 @@ import time
 import pytest
 from emu_bytes import address, getresponse
 
+from hil_sim import servers
 from hil_sim.emulator import Emulator
 from hil_sim.rhythm import POLL_TAIL_S
 from hil_sim.servers import EmulatorServer
@@ -79,21 +80,42 @@ class _CountingSelect:
         return self.select(timeout)
 
 
-def _wait_calls(server: EmulatorServer) -> list:
-    counting = _CountingSelect(server._sel.select)
+class _VirtualClock:
+    """``time`` for hil_sim.servers whose ``monotonic`` moves 10 µs at each reading: what the
+    server decides then depends on its logic, not on how fast this machine runs the test."""
+
+    def __init__(self, t0: float) -> None:
+        self.t = t0
+
+    def monotonic(self) -> float:
+        self.t += 10e-6
+        return self.t
+
+
+def _wait_calls(server: EmulatorServer, monkeypatch) -> list:
+    """The timeouts ``_wait`` selects with, in virtual time, when the next request is due in
+    0.5 ms (its window opens in 0.25 ms and lasts 0.55 ms), nothing arrives, and the server
+    is to wake in 3 ms."""
+    clock = _VirtualClock(100.0)
+    monkeypatch.setattr(servers, "time", clock)
+    counting = _CountingSelect(lambda timeout: [])  # nothing arrives
     server._sel.select = counting
-    _expect_next_in(server, 0.0005)  # the window opens now and lasts about a millisecond
-    assert server._wait(time.monotonic() + 0.003) == []
+    due = clock.t + 0.0005
+    server._rhythm.arrived(due - 2e-3)
+    server._rhythm.arrived(due - 1e-3)
+    assert server._wait(clock.t + 0.003) == []
     return counting.timeouts
 
 
-def test_a_server_with_a_cpu_of_its_own_polls_through_the_window(idle_server):
+def test_a_server_with_a_cpu_of_its_own_polls_through_the_window(idle_server, monkeypatch):
     server, _emu = idle_server
-    assert 0.0 in _wait_calls(server)
+    timeouts = _wait_calls(server, monkeypatch)
+    assert timeouts[0] == pytest.approx(0.00025, abs=1e-4)  # asleep until the window opens
+    assert set(timeouts[1:]) == {0.0} and len(timeouts) > 10  # then polling through it
 
 
-def test_beside_its_host_it_sleeps_through_the_window_in_one_select(idle_server):
+def test_beside_its_host_it_sleeps_through_the_window_in_one_select(idle_server, monkeypatch):
     server, _emu = idle_server
     server.beside_host = True
-    timeouts = _wait_calls(server)
-    assert len(timeouts) == 1 and timeouts[0] > 0.002
+    timeouts = _wait_calls(server, monkeypatch)
+    assert timeouts == [pytest.approx(0.003, abs=1e-4)]

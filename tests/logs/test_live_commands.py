@@ -52,10 +52,13 @@ def _finish(proc: subprocess.Popen, timeout_s: float = 90.0) -> tuple[str, str]:
             proc.communicate()
 
 
-def test_dry_run_live_streams_the_run_and_misbehaving_clients_cost_nothing(tmp_path):
+def test_dry_run_live_streams_the_run_and_misbehaving_clients_cost_nothing(tmp_path,
+                                                                          smoke_config):
     log = tmp_path / "run.mcap"
-    proc = subprocess.Popen([*CLI, "dry-run", "--duration", "4", "--live", "127.0.0.1:0",
-                             "--json", "--log", str(log)], cwd=tmp_path, text=True,
+    # The smoke limits: a start-up timeout would leave no cycle to stream (tests/conftest.py).
+    proc = subprocess.Popen([*CLI, "dry-run", "--config", str(smoke_config), "--duration", "4",
+                             "--live", "127.0.0.1:0", "--json", "--log", str(log)],
+                            cwd=tmp_path, text=True,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     try:

@@ -10,6 +10,7 @@ import subprocess
 import time
 
 import pytest
+import yaml
 from reliability_helpers import (
     CLI,
     EMULATOR_CONFIG,
@@ -162,17 +163,19 @@ def _requests(stream: bytes) -> list[tuple[int, bytes]]:
 DANGEROUS_NAMES = ["SAVE", "DELETE", "PASSWORD", "zzj4", "zzj5", "zzj6"]
 
 
-def test_a_whole_run_sends_only_guarded_lines_and_never_a_joint_name(emulator, relay, tmp_path):
+def test_a_whole_run_sends_only_guarded_lines_and_never_a_joint_name(emulator, relay, tmp_path,
+                                                                   smoke_config):
     from umac_ctrl.pmac import guard
     from umac_ctrl.pmac.wire import Request
     from umac_ctrl.runtime.session import run_session
 
-    text = EMULATOR_CONFIG.read_text()
-    for old, new in zip(["left_slider_1", "left_slider_2", "left_wheel", "right_slider_1",
-                         "right_slider_2", "right_wheel"], DANGEROUS_NAMES, strict=True):
-        text = text.replace(f"name: {old},", f"name: {new},", 1)
+    # The smoke limits: what goes on the wire is under test, not whether this machine keeps
+    # the product's 20-ms timeout and 50-ms watchdog for the whole run (tests/conftest.py).
+    doc = yaml.safe_load(smoke_config.read_text())
+    for joint, name in zip(doc["machine"]["joints"], DANGEROUS_NAMES, strict=True):
+        joint["name"] = name
     path = tmp_path / "names.yaml"
-    path.write_text(text)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
     cfg = load_config(path)  # the loader accepts them: they are plain identifiers
     assert [j.name for j in cfg.machine.joints] == DANGEROUS_NAMES
     result = run_session(cfg, relay.url, expect_emulator=True, duration=0.5,
