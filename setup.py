@@ -1,5 +1,6 @@
 """The compiled parts: umac_ctrl._dynamics, the mechanism's kernels (the emulated plant's
-right-hand side, the nominal model), and umac_ctrl._iftstsmc, one controller step.
+right-hand side, the nominal model), umac_ctrl._iftstsmc, one controller step, and
+umac_ctrl._pmactext, the emulated PMAC's number printing.
 
 Everything else is in pyproject.toml. The extensions are optional: without a C compiler the
 install still succeeds and the Python kernels run (the same results, slower).
@@ -21,4 +22,4 @@ def kernel(name: str) -> Extension:
     )
 
 
-setup(ext_modules=[kernel("_dynamics"), kernel("_iftstsmc")])
+setup(ext_modules=[kernel("_dynamics"), kernel("_iftstsmc"), kernel("_pmactext")])

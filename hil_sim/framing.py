@@ -15,7 +15,9 @@ the acknowledgement or one error report. The rules follow docs/PMAC.md "Response
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
+from umac_ctrl.compiled import text_kernels
 from umac_ctrl.pmac.wire import ACK, BEL, CR, LF, STX
 
 _CR = bytes([CR])
@@ -56,9 +58,10 @@ def frame_unsolicited(text: str, i64: int) -> bytes:
     return (_STX if i64 == 1 else b"") + text.encode("latin-1") + _CR
 
 
-def format_value(value: float) -> str:
+def python_format_value(value: float) -> str:
     """A number as PMAC prints it: integers without a point, otherwise up to 12 digits
-    (an exponent only for magnitudes of 1e15 and more)."""
+    (an exponent only for magnitudes of 1e15 and more). The reference of the compiled
+    ``format_value``."""
     if -1e15 < value < 1e15:  # false for NaN and infinities
         whole = int(value)
         if whole == value:
@@ -71,3 +74,10 @@ def format_value(value: float) -> str:
     if "e" in text and abs(value) < 1.0:
         text = f"{value:.12f}".rstrip("0").rstrip(".")  # small values in fixed point
     return text
+
+
+#: ``python_format_value``, compiled where the install built src/umac_ctrl/_pmactext.c: the
+#: same text from the same CPython conversions. The cycle line's reply prints 14 numbers,
+#: which in Python took 9-15 % of its handling (docs/benchmarks.md, 2026-12-21 evening).
+format_value: Callable[[float], str] = (
+    python_format_value if text_kernels is None else text_kernels.format_value)

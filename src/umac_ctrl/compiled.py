@@ -1,8 +1,10 @@
-"""The compiled kernels, or None without them: the mechanism's (src/umac_ctrl/_dynamics.c)
-and one IFTSTSMC step's (src/umac_ctrl/_iftstsmc.c).
+"""The compiled kernels, or None without them: the mechanism's (src/umac_ctrl/_dynamics.c),
+one IFTSTSMC step's (src/umac_ctrl/_iftstsmc.c) and the emulated PMAC's number printing
+(src/umac_ctrl/_pmactext.c).
 
 setup.py builds them where the install has a C compiler; where it has none, the install
-still succeeds and every caller runs the Python kernels, which give the same bits, slower.
+still succeeds and every caller runs the Python kernels, which give the same bits (the same
+text), slower.
 """
 
 from __future__ import annotations
@@ -20,3 +22,9 @@ try:
     from umac_ctrl import _iftstsmc as law_kernels
 except ImportError:
     law_kernels = None
+
+text_kernels: ModuleType | None
+try:
+    from umac_ctrl import _pmactext as text_kernels
+except ImportError:
+    text_kernels = None
