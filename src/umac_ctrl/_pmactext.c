@@ -1,7 +1,8 @@
-/* A number as the emulated PMAC prints it, compiled: hil_sim.framing.format_value's text for
- * every float, made by the same CPython conversions (PyOS_double_to_string) that format() and
- * str(int) use, so the two agree character for character (tests/emulator/test_format_kernel.py).
- * The cycle line's reply prints 14 numbers; in Python they were a third of its handling. */
+/* A number as the emulated PMAC prints it, compiled: hil_sim.framing.python_format_value's
+ * text for every float, made by the same CPython conversions (PyOS_double_to_string) that
+ * format() and str(int) use, so the two agree character for character
+ * (tests/emulator/test_format_kernel.py). The cycle line's reply prints 14 numbers; in Python
+ * they took 9-15 % of its handling. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
