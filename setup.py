@@ -12,7 +12,7 @@ from setuptools import Extension, setup
 
 
 def kernel(name: str) -> Extension:
-    """``umac_ctrl.<name>`` from ``src/umac_ctrl/<name>.c``, built the one way both need."""
+    """``umac_ctrl.<name>`` from ``src/umac_ctrl/<name>.c``, built as every kernel is."""
     return Extension(
         f"umac_ctrl.{name}",
         [f"src/umac_ctrl/{name}.c"],
