@@ -1,12 +1,19 @@
-/* A number as the emulated PMAC prints it, compiled: hil_sim.framing.python_format_value's
- * text for every float, made by the same CPython conversions (PyOS_double_to_string) that
- * format() and str(int) use, so the two agree character for character
- * (tests/emulator/test_format_kernel.py). The cycle line's reply prints 14 numbers; in Python
- * they took 9-15 % of its handling. */
+/* The PMAC text of the control cycle, compiled, on both sides of the link:
+ *
+ * - format_value: a number as the emulated PMAC prints it, hil_sim.framing.python_format_value's
+ *   text for every float, made by the same CPython conversion (PyOS_double_to_string) that
+ *   format() uses, and integers digit by digit as str(int) writes them, so the two agree
+ *   character for character (tests/emulator/test_format_kernel.py). The cycle line's reply
+ *   prints 14 numbers; in Python they took 9-15 % of its handling.
+ * - split_slots: the emulator's cut of a host line into its shape and its numbers,
+ *   hil_sim.plans.python_split_slots's parts, found by hand where the regex engine tried
+ *   every position (tests/emulator/test_split_kernel.py).
+ * - plain_floats: the loop's reading of a reply of plain decimals,
+ *   umac_ctrl.pmac.codec.python_plain_floats's values from the conversion float() makes
+ *   (PyOS_string_to_double), or None where it gives None (tests/pmac/test_plain_floats.py). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
-#include <stdio.h>
 #include <string.h>
 
 /* text (from PyOS_double_to_string, freed here) as a str, with trailing zeros and then a
@@ -22,17 +29,27 @@ static PyObject *taken(char *text, int strip) {
     return out;
 }
 
+/* str(n) for |n| < 1e15, written here: snprintf's "%lld" took about 1,100 instructions. */
+static PyObject *integer_text(long long n) {
+    char digits[24];
+    char *p = digits + sizeof digits;
+    unsigned long long u = n < 0 ? 0ULL - (unsigned long long)n : (unsigned long long)n;
+    do {
+        *--p = (char)('0' + u % 10);
+        u /= 10;
+    } while (u);
+    if (n < 0) *--p = '-';
+    return PyUnicode_FromStringAndSize(p, digits + sizeof digits - p);
+}
+
 static PyObject *format_value(PyObject *self, PyObject *arg) {
     (void)self;
     double v = PyFloat_AsDouble(arg);
     if (v == -1.0 && PyErr_Occurred()) return NULL;
     if (-1e15 < v && v < 1e15) {
         double whole = trunc(v);
-        if (whole == v) { /* str(int(v)): exact below 1e15; 0 for -0.0 */
-            char digits[24];
-            int n = snprintf(digits, sizeof digits, "%lld", (long long)whole);
-            return PyUnicode_FromStringAndSize(digits, n);
-        }
+        if (whole == v) /* str(int(v)): exact below 1e15; 0 for -0.0 */
+            return integer_text((long long)whole);
     } else if (isnan(v)) {
         return PyUnicode_FromString("nan");
     } else if (isinf(v)) {
@@ -46,15 +63,134 @@ static PyObject *format_value(PyObject *self, PyObject *arg) {
     return text == NULL ? NULL : taken(text, 1);
 }
 
+static int is_digit(Py_UCS4 c) { return '0' <= c && c <= '9'; }
+
+/* The end of a slot's number -?([0-9]+\.?[0-9]*|\.[0-9]+) starting at i, or -1. */
+static Py_ssize_t number_end(int kind, const void *data, Py_ssize_t n, Py_ssize_t i) {
+    if (i < n && PyUnicode_READ(kind, data, i) == '-') i++;
+    if (i < n && is_digit(PyUnicode_READ(kind, data, i))) {
+        while (i < n && is_digit(PyUnicode_READ(kind, data, i))) i++;
+        if (i < n && PyUnicode_READ(kind, data, i) == '.') i++;
+        while (i < n && is_digit(PyUnicode_READ(kind, data, i))) i++;
+        return i;
+    }
+    if (i + 1 < n && PyUnicode_READ(kind, data, i) == '.' && is_digit(PyUnicode_READ(kind, data, i + 1))) {
+        i++;
+        while (i < n && is_digit(PyUnicode_READ(kind, data, i))) i++;
+        return i;
+    }
+    return -1;
+}
+
+/* Appends line[start:end] to list; -1 on failure. */
+static int append_part(PyObject *list, PyObject *line, Py_ssize_t start, Py_ssize_t end) {
+    PyObject *part = PyUnicode_Substring(line, start, end);
+    if (part == NULL) return -1;
+    int r = PyList_Append(list, part);
+    Py_DECREF(part);
+    return r;
+}
+
+static PyObject *split_slots(PyObject *self, PyObject *line) {
+    (void)self;
+    if (!PyUnicode_Check(line)) {
+        PyErr_Format(PyExc_TypeError, "expected str, got %.80s", Py_TYPE(line)->tp_name);
+        return NULL;
+    }
+    int kind = PyUnicode_KIND(line);
+    const void *data = PyUnicode_DATA(line);
+    Py_ssize_t n = PyUnicode_GET_LENGTH(line), text = 0;
+    PyObject *shape = PyList_New(0), *values = PyList_New(0), *out = NULL;
+    if (shape == NULL || values == NULL) goto done;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        Py_UCS4 c = PyUnicode_READ(kind, data, i);
+        if (c != '=' && c != 'O' && c != 'o') continue;
+        Py_ssize_t end = number_end(kind, data, n, i + 1);
+        if (end < 0) continue;
+        if (append_part(shape, line, text, i) < 0 || append_part(shape, line, i, i + 1) < 0
+            || append_part(values, line, i + 1, end) < 0)
+            goto done;
+        text = end;
+        i = end - 1;
+    }
+    if (append_part(shape, line, text, n) < 0) goto done;
+    PyObject *parts = PyList_AsTuple(shape);
+    if (parts != NULL) out = PyTuple_Pack(2, parts, values);
+    Py_XDECREF(parts);
+done:
+    Py_XDECREF(shape);
+    Py_XDECREF(values);
+    return out;
+}
+
+/* 1 for a character of a plain decimal: a digit, a sign, a point */
+static int plain_char(char c) {
+    return ('0' <= c && c <= '9') || c == '+' || c == '-' || c == '.';
+}
+
+/* The float of one str, or -1 with *plain = 0 when it is not a plain decimal float() reads. */
+static double plain_value(PyObject *line, int *plain) {
+    *plain = 0;
+    Py_ssize_t n = PyUnicode_GET_LENGTH(line);
+    if (n == 0 || !PyUnicode_IS_ASCII(line)) return -1.0;
+    const char *text = (const char *)PyUnicode_DATA(line); /* NUL-terminated */
+    for (Py_ssize_t i = 0; i < n; i++)
+        if (!plain_char(text[i])) return -1.0;
+    double v = PyOS_string_to_double(text, NULL, NULL); /* what float() reads */
+    if (v == -1.0 && PyErr_Occurred()) {
+        if (PyErr_ExceptionMatches(PyExc_ValueError))
+            PyErr_Clear(); /* "1-2", "." : not a number, so not plain */
+        return -1.0;
+    }
+    *plain = 1;
+    return v;
+}
+
+static PyObject *plain_floats(PyObject *self, PyObject *arg) {
+    (void)self;
+    PyObject *lines = PySequence_Fast(arg, "plain_floats() takes a sequence of str");
+    if (lines == NULL) return NULL;
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(lines);
+    PyObject **items = PySequence_Fast_ITEMS(lines);
+    PyObject *out = NULL;
+    for (Py_ssize_t i = 0; i < n; i++) /* as str.join: every item a str, or TypeError */
+        if (!PyUnicode_Check(items[i])) {
+            PyErr_Format(PyExc_TypeError, "sequence item %zd: expected str instance, %.80s found",
+                         i, Py_TYPE(items[i])->tp_name);
+            goto done;
+        }
+    out = PyList_New(n);
+    for (Py_ssize_t i = 0; out != NULL && i < n; i++) {
+        int plain;
+        double v = plain_value(items[i], &plain);
+        PyObject *value = plain ? PyFloat_FromDouble(v) : NULL;
+        if (value == NULL) {
+            Py_CLEAR(out);
+            if (!PyErr_Occurred()) out = Py_NewRef(Py_None);
+            break;
+        }
+        PyList_SET_ITEM(out, i, value);
+    }
+done:
+    Py_DECREF(lines);
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"format_value", format_value, METH_O,
      "format_value(value) -> the number as the emulated PMAC prints it"},
+    {"split_slots", split_slots, METH_O,
+     "split_slots(line) -> (shape, numbers): the texts and letters around the slots, their numbers"},
+    {"plain_floats", plain_floats, METH_O,
+     "plain_floats(lines) -> the floats of a list of plain decimals, or None"},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_pmactext",
-    "The emulated PMAC's number printing, compiled: character for character the Python text.",
+    "The PMAC text of the control cycle, compiled: the emulator's number printing and its "
+    "cut of a line into shape and numbers, the loop's reading of plain decimals, as their "
+    "Python references do them.",
     -1, methods,
 };
 

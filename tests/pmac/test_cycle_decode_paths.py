@@ -11,6 +11,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from umac_ctrl.pmac import CycleExchange, PmacCommError
+from umac_ctrl.pmac.codec import plain_floats
 
 MOTORS = [1, 2, 3]
 EXPECT = 3 * len(MOTORS) + 2
@@ -41,7 +42,7 @@ def bits(values: list[float]) -> bytes:
 @example(["1" * 400] + ["1"] * (EXPECT - 1))
 def test_fast_path_declines_or_agrees_bit_for_bit(lines: list[str]) -> None:
     xch = CycleExchange(MOTORS, 1000, 1001)
-    fast = xch._plain_values(lines)
+    fast = plain_floats(lines)
     try:
         strict = xch._strict_values(lines)
     except PmacCommError:

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from umac_ctrl.compiled import text_kernels
 from umac_ctrl.pmac.errors import PmacBusy, PmacError, PmacProtocolError
 from umac_ctrl.pmac.wire import (
     ACK,
@@ -364,6 +366,31 @@ def plain_lines(data: bytes) -> list[str] | None:
     if lines.pop():  # the last line had no CR
         return None
     return lines
+
+
+# Deletes the characters of a plain decimal. On a string of only these, float() succeeds
+# exactly when NUMBER (which adds only an exponent) matches, with no whitespace, "_", nan or inf.
+_PLAIN_DELETE = str.maketrans("", "", "0123456789+-.")
+
+
+def python_plain_floats(lines: Sequence[str]) -> list[float] | None:
+    """The values of ``lines`` if every one is a plain decimal (only digits, signs, points)
+    that float() reads, else None: on such text float() accepts exactly what NUMBER does, so
+    no regex is needed. The reference of the compiled ``plain_floats``."""
+    # The join must leave only its own separators: then no line is empty of plain characters
+    # but holds a CR, and every character is plain.
+    if "\r".join(lines).translate(_PLAIN_DELETE) != "\r" * (len(lines) - 1):
+        return None
+    try:
+        return list(map(float, lines))
+    except ValueError:  # e.g. "1-2", "." or an empty line
+        return None
+
+
+#: ``python_plain_floats``, compiled where the install built src/umac_ctrl/_pmactext.c: the
+#: same values from the same conversion (docs/benchmarks.md, 2026-12-21 night).
+plain_floats: Callable[[Sequence[str]], list[float] | None] = (
+    python_plain_floats if text_kernels is None else text_kernels.plain_floats)
 
 
 def _ascii(data: bytes | bytearray, command: str) -> str:

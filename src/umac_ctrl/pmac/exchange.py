@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from umac_ctrl.pmac import commands, guard
-from umac_ctrl.pmac.codec import NUMBER, parse_number
+from umac_ctrl.pmac.codec import NUMBER, parse_number, plain_floats
 from umac_ctrl.pmac.commands import Command
 from umac_ctrl.pmac.errors import GuardError, PmacProtocolError
 from umac_ctrl.pmac.wire import (
@@ -40,9 +40,6 @@ from umac_ctrl.pmac.wire import (
 MAX_HEARTBEAT = (1 << 35) - 1
 OUTPUT_DECIMALS = 4  # 0.0001 % of Ixx69: finer than a 16-bit DAC step (0.003 %)
 _BITS = (0.0, 1.0)
-# Deletes the characters of a plain decimal. On a string of only these, float() succeeds
-# exactly when NUMBER (which adds only an exponent) matches, with no whitespace, "_", nan or inf.
-_PLAIN_DELETE = str.maketrans("", "", "0123456789+-.")
 
 
 def amp_enabled_mvar(motor: int) -> int:
@@ -85,8 +82,7 @@ class CycleExchange:
         # One regex over the whole reply is several times cheaper than one per value.
         self._shape = re.compile(rf"(?:{NUMBER.pattern}\r){{{self.expect_lines - 1}}}"
                                  rf"{NUMBER.pattern}")
-        self._separators = "\r" * (self.expect_lines - 1)  # what a plain reply's join leaves
-        self._all_on, self._all_on_text = [1.0] * self.n, ["1"] * self.n
+        self._all_on = [1.0] * self.n
         self._all_true = [True] * self.n
         self.reading = CycleReading(self.n)
         self._sent = -1  # the heartbeat of the line last encoded
@@ -132,7 +128,7 @@ class CycleExchange:
         if len(lines) != self.expect_lines:
             raise PmacProtocolError(
                 f"cycle reply has {len(lines)} lines, expected {self.expect_lines}: {lines!r}")
-        vals = self._plain_values(lines)
+        vals = plain_floats(lines)  # a reply of plain decimals, as the controller prints them
         if vals is None:
             vals = self._strict_values(lines)
         # NUMBER admits no nan/inf spelling, but a mantissa of 309+ digits still overflows.
@@ -157,20 +153,6 @@ class CycleExchange:
         r.vel_counts[:] = vals[2 * n:3 * n]
         r.echo = int(echo)
         return r
-
-    def _plain_values(self, lines: list[str]) -> list[float] | None:
-        """The reply's values if every line is a plain decimal (only digits, signs, points),
-        else None. On such lines float() accepts exactly what NUMBER does, so no regex is
-        needed; the join must leave only its own separators (no line holds a CR)."""
-        if "\r".join(lines).translate(_PLAIN_DELETE) != self._separators:
-            return None
-        n = self.n
-        try:
-            if lines[:n] == self._all_on_text:  # the usual reply: every amplifier on
-                return self._all_on + list(map(float, lines[n:]))
-            return list(map(float, lines))
-        except ValueError:  # e.g. "1-2" or "." : the strict parse names it
-            return None
 
     def _strict_values(self, lines: list[str]) -> list[float]:
         """The reply's values if every line matches NUMBER, else PmacProtocolError naming the
