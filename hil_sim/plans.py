@@ -37,6 +37,7 @@ from hil_sim.interpreter import (
 from hil_sim.memory import MOTOR_BLOCK, REG_STATUS1
 from hil_sim.plc import VAR_LIMITS, PmacSyntaxError
 from hil_sim.state import MAX_MOTORS, N_MOTORS, ST1_AMP_ENABLED, MDef, MotorMode
+from umac_ctrl.compiled import text_kernels
 
 MAX_PLANS = 256  # shapes remembered; a host sending ever new shapes only refills the cache
 # A number written by '=' or '#nO': the interpreter reads the same characters as its value,
@@ -100,10 +101,7 @@ class PlanCache:
         it = self.interpreter
         if it.state.open_buffer is not None:
             return it.run_line(port, line)
-        parts = _SLOT.split(line)  # text, letter, number, text, letter, number, …, text
-        values = parts[2::3]
-        del parts[2::3]
-        shape = tuple(parts)
+        shape, values = split_slots(line)
         try:
             plan = self._plans[shape]
         except KeyError:
@@ -113,6 +111,23 @@ class PlanCache:
         if plan is None:
             return it.run_line(port, line)
         return plan.run(port, line, values)
+
+
+def python_split_slots(line: str) -> tuple[tuple[str, ...], list[str]]:
+    """``line`` cut at its slots: (its shape — the text before the first slot, then each
+    slot's letter and the text after its number — and the slots' numbers). The reference of
+    the compiled ``split_slots``."""
+    parts = _SLOT.split(line)  # text, letter, number, text, letter, number, …, text
+    values = parts[2::3]
+    del parts[2::3]
+    return tuple(parts), values
+
+
+#: ``python_split_slots``, compiled where the install built src/umac_ctrl/_pmactext.c: the
+#: same parts, found by one pass where the regex engine tries a match at every character
+#: (docs/benchmarks.md, 2026-12-21 night).
+split_slots: Callable[[str], tuple[tuple[str, ...], list[str]]] = (
+    python_split_slots if text_kernels is None else text_kernels.split_slots)
 
 
 def compile_shape(shape: tuple[str, ...], it: Interpreter) -> Plan | None:
