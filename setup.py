@@ -1,6 +1,6 @@
 """The compiled parts: umac_ctrl._dynamics, the mechanism's kernels (the emulated plant's
 right-hand side, the nominal model), umac_ctrl._iftstsmc, one controller step, and
-umac_ctrl._pmactext, the emulated PMAC's number printing.
+umac_ctrl._pmactext, the cycle's PMAC text on both sides of the link.
 
 Everything else is in pyproject.toml. The extensions are optional: without a C compiler the
 install still succeeds and the Python kernels run (the same results, slower).

@@ -1,6 +1,6 @@
 """The compiled kernels, or None without them: the mechanism's (src/umac_ctrl/_dynamics.c),
-one IFTSTSMC step's (src/umac_ctrl/_iftstsmc.c) and the emulated PMAC's number printing
-(src/umac_ctrl/_pmactext.c).
+one IFTSTSMC step's (src/umac_ctrl/_iftstsmc.c) and the cycle's PMAC text: the emulator's
+number printing and line cutting, the loop's reading of a reply (src/umac_ctrl/_pmactext.c).
 
 setup.py builds them where the install has a C compiler; where it has none, the install
 still succeeds and every caller runs the Python kernels, which give the same bits (the same
