@@ -74,7 +74,8 @@ static Py_ssize_t number_end(int kind, const void *data, Py_ssize_t n, Py_ssize_
         while (i < n && is_digit(PyUnicode_READ(kind, data, i))) i++;
         return i;
     }
-    if (i + 1 < n && PyUnicode_READ(kind, data, i) == '.' && is_digit(PyUnicode_READ(kind, data, i + 1))) {
+    if (i + 1 < n && PyUnicode_READ(kind, data, i) == '.'
+        && is_digit(PyUnicode_READ(kind, data, i + 1))) {
         i++;
         while (i < n && is_digit(PyUnicode_READ(kind, data, i))) i++;
         return i;
@@ -180,7 +181,7 @@ static PyMethodDef methods[] = {
     {"format_value", format_value, METH_O,
      "format_value(value) -> the number as the emulated PMAC prints it"},
     {"split_slots", split_slots, METH_O,
-     "split_slots(line) -> (shape, numbers): the texts and letters around the slots, their numbers"},
+     "split_slots(line) -> (shape, numbers): the text around the slots, and their numbers"},
     {"plain_floats", plain_floats, METH_O,
      "plain_floats(lines) -> the floats of a list of plain decimals, or None"},
     {NULL, NULL, 0, NULL},
