@@ -377,8 +377,8 @@ def python_plain_floats(lines: Sequence[str]) -> list[float] | None:
     """The values of ``lines`` if every one is a plain decimal (only digits, signs, points)
     that float() reads, else None: on such text float() accepts exactly what NUMBER does, so
     no regex is needed. The reference of the compiled ``plain_floats``."""
-    # The join must leave only its own separators: then no line is empty of plain characters
-    # but holds a CR, and every character is plain.
+    # Deleting the plain characters leaves only the join's separators exactly when every
+    # character of every line is plain (a CR inside a line would leave one more).
     if "\r".join(lines).translate(_PLAIN_DELETE) != "\r" * (len(lines) - 1):
         return None
     try:
