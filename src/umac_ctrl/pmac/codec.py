@@ -352,7 +352,10 @@ class ReplyAssembler:
         return int(m.group(1))
 
 
-_PLAIN = b"0123456789+-.\r"  # deleted, they leave nothing of a reply of plain numbers
+# The characters of a plain decimal. On a string of only these, float() succeeds exactly when
+# NUMBER (which adds only an exponent) matches, with no whitespace, "_", nan or inf.
+_PLAIN_CHARS = "0123456789+-."
+_PLAIN = (_PLAIN_CHARS + "\r").encode()  # deleted, they leave nothing of a plain reply
 _ACK_BYTE = bytes([ACK])
 
 
@@ -368,9 +371,7 @@ def plain_lines(data: bytes) -> list[str] | None:
     return lines
 
 
-# Deletes the characters of a plain decimal. On a string of only these, float() succeeds
-# exactly when NUMBER (which adds only an exponent) matches, with no whitespace, "_", nan or inf.
-_PLAIN_DELETE = str.maketrans("", "", "0123456789+-.")
+_PLAIN_DELETE = str.maketrans("", "", _PLAIN_CHARS)
 
 
 def python_plain_floats(lines: Sequence[str]) -> list[float] | None:
