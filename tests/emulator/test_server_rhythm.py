@@ -31,11 +31,13 @@ def idle_server(cfg):
     server._close_all()
 
 
-def _expect_next_in(server: EmulatorServer, seconds: float) -> None:
-    """Make the rhythm expect the next request ``seconds`` from now (a 1-kHz host)."""
+def _expect_next_in(server: EmulatorServer, seconds: float, now: float | None = None) -> None:
+    """Make the rhythm expect the next request ``seconds`` after ``now`` (default: the real
+    clock's now) from a 1-kHz host."""
     period = 1e-3
-    server._rhythm.arrived(time.monotonic() + seconds - 2 * period)
-    server._rhythm.arrived(time.monotonic() + seconds - period)
+    due = (time.monotonic() if now is None else now) + seconds
+    server._rhythm.arrived(due - 2 * period)
+    server._rhythm.arrived(due - period)
 
 
 def test_after_a_reply_the_ticks_before_the_next_request_are_stepped_ahead(idle_server):
@@ -100,9 +102,7 @@ def _wait_calls(server: EmulatorServer, monkeypatch) -> list:
     monkeypatch.setattr(servers, "time", clock)
     counting = _CountingSelect(lambda timeout: [])  # nothing arrives
     server._sel.select = counting
-    due = clock.t + 0.0005
-    server._rhythm.arrived(due - 2e-3)
-    server._rhythm.arrived(due - 1e-3)
+    _expect_next_in(server, 0.0005, now=clock.t)
     assert server._wait(clock.t + 0.003) == []
     return counting.timeouts
 
