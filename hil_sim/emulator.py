@@ -12,7 +12,9 @@ clock, the network servers and in-process callers may share it. Two clocks:
   the emulator's own servo thread calls it (``start()``), or the thread that serves the host
   links does (``start(thread=False)``, hil_sim.servers), between requests, so that a request
   never waits for another thread. Every access runs the ticks due first, so a reply reflects
-  the servo state at the request's arrival, as on a PMAC. A sync that finds more than
+  the servo state at the request's arrival, as on a PMAC. Ticks may also be run before their
+  deadlines (``run_ahead``); an access that comes before the last one's deadline waits for it,
+  so no reply shows a tick before its time. A sync that finds more than
   ``MAX_CATCHUP`` ticks overdue (beyond those it deferred) skips them and counts them in
   ``missed_ticks``. A tick that raises is counted in ``servo_errors`` (and logged in the
   snapshot's events) and the clock keeps running. Quiescent ticks (below) are cheap and
@@ -128,6 +130,7 @@ class Emulator:
         self.missed_ticks = 0
         self.late_wakeups = 0
         self.servo_errors = 0
+        self.waits_for_ticks_ahead = 0
         # Ticks owed to (> 0) or run ahead of (< 0) the time advance() was given, |x| <= 0.5.
         self._tick_carry = 0.0
         self._default_session = EthernetSession(self.core)
@@ -251,7 +254,7 @@ class Emulator:
         inf when the clock is not running. ``defer``: the caller runs every host request
         through this emulator, so quiescent ticks may wait for a batch (module docstring)."""
         with self.lock:
-            self._run_due()
+            self._run_due(access=False)
             c = self._clock
             if c is None:
                 return math.inf
@@ -283,20 +286,30 @@ class Emulator:
             self._run_due()
             yield
 
-    def _run_due(self, until: float | None = None) -> None:
-        """Run the ticks due by ``until`` (``time.monotonic()``; default now)."""
+    def _run_due(self, until: float | None = None, *, access: bool = True) -> None:
+        """Run the ticks due by ``until`` (``time.monotonic()``; default now). An ``access``
+        (anything but the clock's own sync) that finds ticks run ahead of ``until`` waits for
+        the last one's deadline instead (run_ahead)."""
         c = self._clock
         if c is None:
             return
         due = int(((time.monotonic() if until is None else until) - c.t0) / c.period) - c.done
         if due <= 0:
+            if due < 0 and access:
+                self._await_ticks_run_ahead(c)
             return
         catchup = MAX_CATCHUP + (round(IDLE_CATCHUP_S / c.period) if c.idle else 0)
         run = min(due, catchup + c.deferred)
         if due > 1 + c.deferred:
             self.late_wakeups += 1
+        self._run_ticks(run)
+        c.done += due  # absolute deadlines: skipped ticks are not made up later
+        self.missed_ticks += due - run
+        c.deferred = max(0, c.deferred - due)
+
+    def _run_ticks(self, n: int) -> None:
         tick = self.core.tick
-        for _ in range(run):
+        for _ in range(n):
             try:
                 tick()
             except Exception as exc:
@@ -304,9 +317,36 @@ class Emulator:
                 # still reach the controller to see it and kill it.
                 self.servo_errors += 1
                 self.core.events.append(f"servo tick failed: {exc!r}")
-        c.done += due  # absolute deadlines: skipped ticks are not made up later
-        self.missed_ticks += due - run
-        c.deferred = max(0, c.deferred - due)
+
+    def run_ahead(self, until: float) -> int:
+        """Run now the ticks due before ``time.monotonic()`` ``until`` (at most
+        ``MAX_CATCHUP``), ahead of their deadlines; returns how many ran.
+
+        A tick computes the same whenever it runs: its inputs are the servo state and the
+        host's last writes, not the wall clock. What a host could tell is a reply from a tick's
+        state before its deadline, so none is given: an access that comes before the deadline
+        of the last tick run waits for it, and is answered as if it had come then
+        (``waits_for_ticks_ahead`` counts them). hil_sim.servers runs ahead, beside its host,
+        the ticks due before the host's next request can come.
+        """
+        with self.lock:
+            c = self._clock
+            if c is None:
+                return 0
+            n = min(self.ticks_due_before(until), MAX_CATCHUP)
+            self._run_ticks(n)
+            c.done += n
+            c.deferred = max(0, c.deferred - n)
+            return n
+
+    def _await_ticks_run_ahead(self, c: _Clock) -> None:
+        """Hold an access until the deadline of the last tick run (run_ahead): at most the
+        span the ticks were run ahead by, a few hundred microseconds, so it spins."""
+        deadline = c.t0 + c.done * c.period
+        if c.done and time.monotonic() < deadline:
+            self.waits_for_ticks_ahead += 1
+            while time.monotonic() < deadline:
+                pass
 
     def _servo_loop(self) -> None:
         stop = self._stop
@@ -355,6 +395,7 @@ class Emulator:
                 "missed_ticks": self.missed_ticks,
                 "late_wakeups": self.late_wakeups,
                 "servo_errors": self.servo_errors,
+                "waits_for_ticks_ahead": self.waits_for_ticks_ahead,
                 "motors": motors,
                 "all_killed": all(m["killed"] for m in motors if m["wired"]),
                 "plcs": sorted(core.plc_runners),

@@ -10,11 +10,15 @@ a sleeping server cannot (hil_sim.servers):
   the host computes (``Emulator.step_ahead``), so those ticks no longer stand in its way.
 
 Beside its host on one CPU the emulator does not poll; it uses the prediction to keep its servo
-ticks out of the host's turns (``EmulatorServer._host_turn_end``) and to integrate the plant of
-the ticks due by the next request just before its turn, while the host sleeps
-(``EmulatorServer._ahead_of_request``).
+ticks out of the host's turns (``EmulatorServer._host_turn_end``), and just before the turn
+ahead of the next request, while the host sleeps, it runs the ticks due before that request
+can come — before the lower envelope of the arrivals (``earliest``): a host is late on its
+deadlines by varying amounts, never early — and integrates the plant of those due by when it
+is expected (``EmulatorServer._ahead_of_request``).
 
-Nothing a host sees depends on this prediction, only when the emulator does its work.
+A wrong prediction changes only when a host is answered, never what it sees of a tick before
+the tick's time: a request that comes before the deadline of a tick run ahead waits for that
+deadline and is answered as if it had come then (``Emulator.run_ahead``).
 """
 
 from __future__ import annotations
@@ -26,6 +30,9 @@ SMOOTHING = 0.1
 #: How long before the expected arrival to start polling, and how long after it to give up.
 POLL_LEAD_S = 250e-6
 POLL_TAIL_S = 300e-6
+#: How fast the earliest-arrival envelope rises per request towards later arrivals (it falls
+#: to an earlier one at once): a host whose phase moves later is followed within a second.
+FLOOR_CREEP_S = 1e-6
 
 
 class RequestRhythm:
@@ -39,6 +46,9 @@ class RequestRhythm:
     def __init__(self) -> None:
         self.last: float | None = None
         self.period: float | None = None
+        # The lower envelope of the arrivals, carried along the period grid to the last one:
+        # where the requests of this cycle would be without the host's lateness.
+        self.floor: float | None = None
 
     def arrived(self, t: float) -> None:
         if self.last is not None:
@@ -49,6 +59,11 @@ class RequestRhythm:
                 self.period = gap
             else:
                 self.period += SMOOTHING * (gap - self.period)
+        if self.period is None or self.floor is None:
+            self.floor = t
+        else:  # a host that skipped cycles is still on the grid, whole periods on
+            periods = max(1, round((t - self.floor) / self.period))
+            self.floor = min(t, self.floor + periods * self.period + FLOOR_CREEP_S)
         self.last = t
 
     def expected(self, now: float) -> float | None:
@@ -56,6 +71,15 @@ class RequestRhythm:
             return None
         due = self.last + self.period
         return due if now <= due + POLL_TAIL_S else None
+
+    def earliest(self, now: float) -> float | None:
+        """The earliest the next request is expected: on the lower envelope of the arrivals
+        (a host is late by varying amounts, never early on its deadlines), or None when
+        ``expected(now)`` is."""
+        due = self.expected(now)
+        if due is None:
+            return None
+        return min(due, self.floor + self.period)  # type: ignore[operator]  # set with due
 
     def poll_window(self, now: float) -> tuple[float, float] | None:
         """(from, until): when to poll for the next request instead of sleeping, or None."""

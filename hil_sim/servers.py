@@ -64,6 +64,9 @@ HOST_SPIN_S = 100e-6
 #: Beside its host, the ticks integrated ahead of its next request: those due up to this long
 #: after the request is expected (it comes a little late or early: hil_sim.rhythm smooths).
 AHEAD_MARGIN_S = 50e-6
+#: Beside its host, the ticks run ahead of its next request: those due up to this long before
+#: the earliest it is expected (hil_sim.rhythm); a request that comes sooner waits for them.
+RUN_AHEAD_MARGIN_S = 10e-6
 _HOST_REQUESTS = frozenset({"udp", "tcp", "pty"})  # the endpoints a host cycle talks through
 
 
@@ -130,6 +133,7 @@ class EmulatorServer:
         self._seq = itertools.count()
         self._rhythm = RequestRhythm()
         self._ahead_cost = 100e-6  # s per tick of step_ahead, smoothed (a first guess)
+        self._tick_cost = 100e-6  # s per tick run ahead (run_ahead), smoothed (a guess)
         self._ahead_for = -math.inf  # beside the host: the request last integrated ahead of
         self._thread: threading.Thread | None = None
         self._stopping = False
@@ -295,19 +299,30 @@ class EmulatorServer:
                                   int((due - POLL_LEAD_S - now) / self._ahead_cost)))
 
     def _ahead_of_request(self, now: float) -> float:
-        """Beside the host: the ticks due in its turn before its next request wait for that
-        request and run in its path. Just before that turn begins, while the host sleeps,
-        integrate their plant steps (the outputs hold until the request), so that in the
-        path they only take the results. Returns when to call again (inf: no rhythm)."""
-        due = self._rhythm.expected(now)
+        """Beside the host: the ticks due in its turn before its next request would wait for
+        that request and run in its path. Just before that turn begins, while the host sleeps,
+        run those due before the request can come (``Emulator.run_ahead``; the earliest
+        arrival less ``RUN_AHEAD_MARGIN_S``) and integrate the plant steps of those due up to
+        ``AHEAD_MARGIN_S`` after it is expected (the outputs hold until the request), so that
+        in the path they only take the results. Returns when to call again (inf: no rhythm)."""
+        rhythm, emulator = self._rhythm, self.emulator
+        due = rhythm.expected(now)
         if due is None or due == self._ahead_for:
             return math.inf
-        ticks = self.emulator.ticks_due_before(due + AHEAD_MARGIN_S)
-        start = due - HOST_SPIN_S - ticks * self._ahead_cost
+        run_until = rhythm.earliest(now) - RUN_AHEAD_MARGIN_S  # not None: due is not
+        run = emulator.ticks_due_before(run_until)
+        integrate = emulator.ticks_due_before(due + AHEAD_MARGIN_S) - run
+        start = due - HOST_SPIN_S - run * self._tick_cost - integrate * self._ahead_cost
         if now < start:
             return start
         self._ahead_for = due
-        self._integrate_ahead(ticks)
+        if run > 0:
+            began = time.monotonic()
+            run = emulator.run_ahead(run_until)
+            if run:
+                spent = (time.monotonic() - began) / run
+                self._tick_cost += AHEAD_COST_SMOOTHING * (spent - self._tick_cost)
+        self._integrate_ahead(emulator.ticks_due_before(due + AHEAD_MARGIN_S))
         return math.inf
 
     def _integrate_ahead(self, ticks: int) -> None:

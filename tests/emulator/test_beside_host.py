@@ -15,7 +15,13 @@ from emu_bytes import address, getresponse
 
 from hil_sim.emulator import Emulator
 from hil_sim.rhythm import POLL_TAIL_S
-from hil_sim.servers import AHEAD_MARGIN_S, HOST_COMPUTE_S, HOST_SPIN_S, EmulatorServer
+from hil_sim.servers import (
+    AHEAD_MARGIN_S,
+    HOST_COMPUTE_S,
+    HOST_SPIN_S,
+    RUN_AHEAD_MARGIN_S,
+    EmulatorServer,
+)
 
 
 def _step_aheads(cfg, *, beside_host: bool, requests: int = 30) -> tuple[int, int]:
@@ -103,28 +109,64 @@ def test_without_a_rhythm_or_on_a_cpu_of_its_own_ticks_never_wait(beside):
     assert server._host_turn_end(t + 1e-6) is None
 
 
-def test_beside_its_host_it_integrates_the_ticks_due_by_the_next_request_once_before_its_turn(
+class _FakeClock:
+    """Stands in for the emulator's clock: ticks due at the given times, run ahead or
+    integrated ahead as the server asks, each call recorded."""
+
+    def __init__(self, deadlines: list[float]) -> None:
+        self.deadlines, self.done, self.ran, self.integrated = deadlines, 0, [], []
+
+    def ticks_due_before(self, t: float) -> int:
+        return sum(1 for d in self.deadlines if d < t) - self.done
+
+    def run_ahead(self, until: float) -> int:
+        n = self.ticks_due_before(until)
+        self.done += n
+        self.ran.append((until, n))
+        return n
+
+    def step_ahead(self, ticks: int) -> None:
+        self.integrated.append(ticks)
+
+
+def test_beside_its_host_it_runs_the_ticks_due_before_the_next_request_can_come_before_its_turn(
         beside):
     server, t = beside()
-    due = t + 1e-3
-    asked, integrated = [], []
-    server.emulator.ticks_due_before = lambda when: asked.append(when) or 2
-    server.emulator.step_ahead = integrated.append
-    start = due - HOST_SPIN_S - 2 * server._ahead_cost  # two ticks' time before the turn
+    due = t + 1e-3  # a steady host: the earliest the next request can come is when it is due
+    fake = _FakeClock([due - 300e-6, due - 50e-6, due + 20e-6])  # two to run, one to integrate
+    server.emulator.ticks_due_before = fake.ticks_due_before
+    server.emulator.run_ahead = fake.run_ahead
+    server.emulator.step_ahead = fake.step_ahead
+    start = due - HOST_SPIN_S - 2 * server._tick_cost - server._ahead_cost
     assert server._ahead_of_request(start - 1e-6) == start  # wake then
-    assert integrated == []
+    assert fake.ran == [] and fake.integrated == []
     assert server._ahead_of_request(start) == math.inf
-    assert integrated == [2]
-    assert asked[-1] == due + AHEAD_MARGIN_S
+    assert fake.ran == [(due - RUN_AHEAD_MARGIN_S, 2)]
+    assert fake.integrated == [1]  # the tick due after the request may come: plant only
     assert server._ahead_of_request(start + 1e-5) == math.inf  # once per request
-    assert integrated == [2]
+    assert len(fake.ran) == 1 and fake.integrated == [1]
     server._rhythm.arrived(due)  # the next request: the one after it is next
-    next_start = due + 1e-3 - HOST_SPIN_S - 2 * server._ahead_cost  # at the cost measured
+    fake.deadlines = [due + 1e-3 + AHEAD_MARGIN_S - 1e-6]  # only one, to integrate
+    fake.done = 0
+    next_start = due + 1e-3 - HOST_SPIN_S - server._ahead_cost  # at the cost measured
     assert server._ahead_of_request(due + 1e-5) == pytest.approx(next_start, abs=1e-9)
-    assert integrated == [2]
+
+
+def test_a_request_that_came_late_moves_no_tick_ahead_of_the_earliest_one(beside):
+    server, t = beside()
+    server._rhythm.arrived(t + 1e-3 + 40e-6)  # 40 µs late: the one after may be on time
+    due, earliest = server._rhythm.expected(t), server._rhythm.earliest(t)
+    assert earliest < due - 30e-6
+    fake = _FakeClock([earliest - 5e-6, due - 5e-6])  # neither is before the margin
+    server.emulator.ticks_due_before = fake.ticks_due_before
+    server.emulator.run_ahead = fake.run_ahead
+    server.emulator.step_ahead = fake.step_ahead
+    server._ahead_of_request(due)
+    assert fake.ran == [] and fake.integrated == [2]
 
 
 def test_without_a_rhythm_nothing_is_integrated_ahead_of_a_request(beside):
     server, _t = beside(period_s=1.0)
     server.emulator.step_ahead = lambda ticks: pytest.fail("integrated ahead without a rhythm")
+    server.emulator.run_ahead = lambda until: pytest.fail("ran ahead without a rhythm")
     assert server._ahead_of_request(_t + 0.5) == math.inf

@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import pytest
 
-from hil_sim.rhythm import MAX_PERIOD_S, POLL_LEAD_S, POLL_TAIL_S, SMOOTHING, RequestRhythm
+from hil_sim.rhythm import (
+    FLOOR_CREEP_S,
+    MAX_PERIOD_S,
+    POLL_LEAD_S,
+    POLL_TAIL_S,
+    SMOOTHING,
+    RequestRhythm,
+)
 
 
 def _rhythm(*times: float) -> RequestRhythm:
@@ -48,3 +55,46 @@ def test_an_overdue_request_is_given_up_after_the_tail():
     r = _rhythm(0.0, 1e-3)
     assert r.expected(2e-3 + POLL_TAIL_S * 0.5) == pytest.approx(2e-3)
     assert r.expected(2e-3 + POLL_TAIL_S * 1.5) is None
+
+
+def test_on_a_steady_cycle_the_earliest_next_request_is_the_expected_one():
+    r = _rhythm(*(10.0 + k * 1e-3 for k in range(50)))
+    assert r.earliest(r.last) == r.expected(r.last)
+
+
+def test_a_late_request_does_not_move_the_earliest_next_one_later():
+    r = _rhythm(*(k * 1e-3 for k in range(50)))
+    r.arrived(50e-3 + 40e-6)  # 40 µs late
+    # One (smoothed) period and the creep on from the last one on the grid, not 40 µs.
+    assert r.floor == pytest.approx(49e-3 + r.period + FLOOR_CREEP_S, abs=1e-12)
+    assert r.floor < r.last - 30e-6
+    assert r.earliest(r.last) == pytest.approx(r.floor + r.period, abs=1e-12)
+    assert r.earliest(r.last) < r.expected(r.last) - 30e-6
+
+
+def test_an_early_request_moves_it_earlier_at_once():
+    r = _rhythm(*(k * 1e-3 for k in range(50)))
+    r.arrived(50e-3 - 20e-6)
+    assert r.floor == r.last
+    assert r.earliest(r.last) == r.expected(r.last)
+
+
+def test_skipped_cycles_keep_the_envelope_on_the_grid():
+    r = _rhythm(*(k * 1e-3 for k in range(50)))
+    r.arrived(51e-3)  # the request of 50 ms never came
+    assert r.floor == r.last  # on the grid, two periods on: not a period behind
+
+
+def test_a_host_whose_phase_moved_later_is_followed_within_creep_steps():
+    r = _rhythm(*(k * 1e-3 for k in range(50)))
+    shift = 20e-6
+    for k in range(50, 50 + round(shift / FLOOR_CREEP_S) + 20):
+        r.arrived(k * 1e-3 + shift)
+        assert r.floor <= r.last
+    assert r.floor == r.last  # caught up: the envelope is on the new phase
+
+
+def test_no_earliest_without_a_rhythm():
+    assert _rhythm(1.0).earliest(1.0) is None
+    r = _rhythm(0.0, 1e-3)
+    assert r.earliest(2e-3 + POLL_TAIL_S * 1.5) is None
