@@ -133,7 +133,6 @@ class EmulatorServer:
         self._seq = itertools.count()
         self._rhythm = RequestRhythm()
         self._ahead_cost = 100e-6  # s per tick of step_ahead, smoothed (a first guess)
-        self._tick_cost = 100e-6  # s per tick run ahead (run_ahead), smoothed (a guess)
         self._ahead_for = -math.inf  # beside the host: the request last integrated ahead of
         self._thread: threading.Thread | None = None
         self._stopping = False
@@ -300,29 +299,23 @@ class EmulatorServer:
 
     def _ahead_of_request(self, now: float) -> float:
         """Beside the host: the ticks due in its turn before its next request would wait for
-        that request and run in its path. Just before that turn begins, while the host sleeps,
-        run those due before the request can come (``Emulator.run_ahead``; the earliest
-        arrival less ``RUN_AHEAD_MARGIN_S``) and integrate the plant steps of those due up to
-        ``AHEAD_MARGIN_S`` after it is expected (the outputs hold until the request), so that
-        in the path they only take the results. Returns when to call again (inf: no rhythm)."""
-        rhythm, emulator = self._rhythm, self.emulator
+        that request and run in its path. As soon as the host's compute turn after a reply
+        ends, while it sleeps, run those due before the next request can come
+        (``Emulator.run_ahead``; the earliest arrival less ``RUN_AHEAD_MARGIN_S``) and
+        integrate the plant steps of those due up to ``AHEAD_MARGIN_S`` after it is expected
+        (the outputs hold until the request), so that in the path they only take the results
+        and no tick's work is left to run into the host's next turn. Returns when to call
+        again (inf: no rhythm)."""
+        rhythm = self._rhythm
         due = rhythm.expected(now)
         if due is None or due == self._ahead_for:
             return math.inf
-        run_until = rhythm.earliest(now) - RUN_AHEAD_MARGIN_S  # not None: due is not
-        run = emulator.ticks_due_before(run_until)
-        integrate = emulator.ticks_due_before(due + AHEAD_MARGIN_S) - run
-        start = due - HOST_SPIN_S - run * self._tick_cost - integrate * self._ahead_cost
+        start = self._served_at + HOST_COMPUTE_S
         if now < start:
             return start
         self._ahead_for = due
-        if run > 0:
-            began = time.monotonic()
-            run = emulator.run_ahead(run_until)
-            if run:
-                spent = (time.monotonic() - began) / run
-                self._tick_cost += AHEAD_COST_SMOOTHING * (spent - self._tick_cost)
-        self._integrate_ahead(emulator.ticks_due_before(due + AHEAD_MARGIN_S))
+        self.emulator.run_ahead(rhythm.earliest(now) - RUN_AHEAD_MARGIN_S)  # type: ignore[operator]
+        self._integrate_ahead(self.emulator.ticks_due_before(due + AHEAD_MARGIN_S))
         return math.inf
 
     def _integrate_ahead(self, ticks: int) -> None:

@@ -1,8 +1,9 @@
 """The emulator beside its host on one CPU (``umac-ctrl emulator --cpu``) keeps out of the
-host's turns: it never integrates ahead after a reply, as on its own CPU it does (a real server
-with its I/O thread running, a real UDP client sending a 1-kHz cycle), but just before the
-host's turn ahead of its next request (in virtual time); and its servo ticks wait while the
-host computes and while it spins up to its next request."""
+host's turns: it never integrates ahead right after a reply, as on its own CPU it does (a real
+server with its I/O thread running, a real UDP client sending a 1-kHz cycle), but once the host
+has computed, runs the ticks due before its next request can come and integrates the plant of
+the rest (in virtual time); and its servo ticks wait while the host computes and while it spins
+up to its next request."""
 
 from __future__ import annotations
 
@@ -129,15 +130,21 @@ class _FakeClock:
         self.integrated.append(ticks)
 
 
-def test_beside_its_host_it_runs_the_ticks_due_before_the_next_request_can_come_before_its_turn(
-        beside):
-    server, t = beside()
-    due = t + 1e-3  # a steady host: the earliest the next request can come is when it is due
-    fake = _FakeClock([due - 300e-6, due - 50e-6, due + 20e-6])  # two to run, one to integrate
+def _fake_clock(server: EmulatorServer, deadlines: list[float]) -> _FakeClock:
+    fake = _FakeClock(deadlines)
     server.emulator.ticks_due_before = fake.ticks_due_before
     server.emulator.run_ahead = fake.run_ahead
     server.emulator.step_ahead = fake.step_ahead
-    start = due - HOST_SPIN_S - 2 * server._tick_cost - server._ahead_cost
+    return fake
+
+
+def test_beside_its_host_it_runs_the_ticks_due_before_the_next_request_can_come_once_it_sleeps(
+        beside):
+    server, t = beside()
+    due = t + 1e-3  # a steady host: the earliest the next request can come is when it is due
+    # Two to run, one to integrate, and one due too late after the request for either.
+    fake = _fake_clock(server, [due - 300e-6, due - 50e-6, due + 20e-6, due + AHEAD_MARGIN_S])
+    start = t + HOST_COMPUTE_S  # the host's turn after the reply ends
     assert server._ahead_of_request(start - 1e-6) == start  # wake then
     assert fake.ran == [] and fake.integrated == []
     assert server._ahead_of_request(start) == math.inf
@@ -145,24 +152,20 @@ def test_beside_its_host_it_runs_the_ticks_due_before_the_next_request_can_come_
     assert fake.integrated == [1]  # the tick due after the request may come: plant only
     assert server._ahead_of_request(start + 1e-5) == math.inf  # once per request
     assert len(fake.ran) == 1 and fake.integrated == [1]
-    server._rhythm.arrived(due)  # the next request: the one after it is next
-    fake.deadlines = [due + 1e-3 + AHEAD_MARGIN_S - 1e-6]  # only one, to integrate
-    fake.done = 0
-    next_start = due + 1e-3 - HOST_SPIN_S - server._ahead_cost  # at the cost measured
-    assert server._ahead_of_request(due + 1e-5) == pytest.approx(next_start, abs=1e-9)
+    server._rhythm.arrived(due)  # the next request, answered at once: the one after is next
+    server._served_at = due
+    assert server._ahead_of_request(due + 1e-5) == due + HOST_COMPUTE_S
 
 
 def test_a_request_that_came_late_moves_no_tick_ahead_of_the_earliest_one(beside):
     server, t = beside()
     server._rhythm.arrived(t + 1e-3 + 40e-6)  # 40 µs late: the one after may be on time
+    server._served_at = server._rhythm.last
     due, earliest = server._rhythm.expected(t), server._rhythm.earliest(t)
     assert earliest < due - 30e-6
-    fake = _FakeClock([earliest - 5e-6, due - 5e-6])  # neither is before the margin
-    server.emulator.ticks_due_before = fake.ticks_due_before
-    server.emulator.run_ahead = fake.run_ahead
-    server.emulator.step_ahead = fake.step_ahead
-    server._ahead_of_request(due)
-    assert fake.ran == [] and fake.integrated == [2]
+    fake = _fake_clock(server, [earliest - 5e-6, due - 5e-6])  # neither before the margin
+    server._ahead_of_request(server._served_at + HOST_COMPUTE_S)
+    assert fake.ran == [(earliest - RUN_AHEAD_MARGIN_S, 0)] and fake.integrated == [2]
 
 
 def test_without_a_rhythm_nothing_is_integrated_ahead_of_a_request(beside):
