@@ -67,6 +67,9 @@ AHEAD_MARGIN_S = 50e-6
 #: Beside its host, the ticks run ahead of its next request: those due up to this long before
 #: the earliest it is expected (hil_sim.rhythm); a request that comes sooner waits for them.
 RUN_AHEAD_MARGIN_S = 10e-6
+#: ... and at most this far ahead of now: any other access that comes meanwhile waits for them
+#: (a slow host's cycle would otherwise have up to Emulator MAX_CATCHUP ticks run at once).
+RUN_AHEAD_MAX_S = 1e-3
 _HOST_REQUESTS = frozenset({"udp", "tcp", "pty"})  # the endpoints a host cycle talks through
 
 
@@ -301,11 +304,11 @@ class EmulatorServer:
         """Beside the host: the ticks due in its turn before its next request would wait for
         that request and run in its path. As soon as the host's compute turn after a reply
         ends, while it sleeps, run those due before the next request can come
-        (``Emulator.run_ahead``; the earliest arrival less ``RUN_AHEAD_MARGIN_S``) and
-        integrate the plant steps of those due up to ``AHEAD_MARGIN_S`` after it is expected
-        (the outputs hold until the request), so that in the path they only take the results
-        and no tick's work is left to run into the host's next turn. Returns when to call
-        again (inf: no rhythm)."""
+        (``Emulator.run_ahead``: the earliest arrival less ``RUN_AHEAD_MARGIN_S``, at most
+        ``RUN_AHEAD_MAX_S`` ahead) and integrate the plant steps of those due up to
+        ``AHEAD_MARGIN_S`` after it is expected (the outputs hold until the request), so that
+        in the path they only take the results and no tick's work is left to run into the
+        host's next turn. Returns when to call again (inf: no rhythm)."""
         rhythm = self._rhythm
         due = rhythm.expected(now)
         if due is None or due == self._ahead_for:
@@ -314,7 +317,8 @@ class EmulatorServer:
         if now < start:
             return start
         self._ahead_for = due
-        self.emulator.run_ahead(rhythm.earliest(now) - RUN_AHEAD_MARGIN_S)  # type: ignore[operator]
+        earliest: float = rhythm.earliest(now)  # type: ignore[assignment]  # set with due
+        self.emulator.run_ahead(min(earliest - RUN_AHEAD_MARGIN_S, now + RUN_AHEAD_MAX_S))
         self._integrate_ahead(self.emulator.ticks_due_before(due + AHEAD_MARGIN_S))
         return math.inf
 

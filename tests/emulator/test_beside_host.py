@@ -21,6 +21,7 @@ from hil_sim.servers import (
     HOST_COMPUTE_S,
     HOST_SPIN_S,
     RUN_AHEAD_MARGIN_S,
+    RUN_AHEAD_MAX_S,
     EmulatorServer,
 )
 
@@ -155,6 +156,14 @@ def test_beside_its_host_it_runs_the_ticks_due_before_the_next_request_can_come_
     server._rhythm.arrived(due)  # the next request, answered at once: the one after is next
     server._served_at = due
     assert server._ahead_of_request(due + 1e-5) == due + HOST_COMPUTE_S
+
+
+def test_a_slow_host_has_its_ticks_run_at_most_a_millisecond_ahead(beside):
+    server, t = beside(period_s=10e-3)  # 100 Hz: 22 ticks between requests
+    start = t + HOST_COMPUTE_S
+    fake = _fake_clock(server, [start + k * 443e-6 for k in range(1, 23)])
+    server._ahead_of_request(start)
+    assert fake.ran == [(start + RUN_AHEAD_MAX_S, 2)]  # the two due in its first millisecond
 
 
 def test_a_request_that_came_late_moves_no_tick_ahead_of_the_earliest_one(beside):
