@@ -36,7 +36,7 @@ from hil_sim.interpreter import (
 )
 from hil_sim.memory import MOTOR_BLOCK, REG_STATUS1
 from hil_sim.plc import VAR_LIMITS, PmacSyntaxError
-from hil_sim.state import MAX_MOTORS, N_MOTORS, ST1_AMP_ENABLED, MDef, MotorMode
+from hil_sim.state import MAX_MOTORS, N_MOTORS, ST1_AMP_ENABLED, MDef, Motor, MotorMode
 from umac_ctrl.compiled import text_kernels
 
 MAX_PLANS = 256  # shapes remembered; a host sending ever new shapes only refills the cache
@@ -263,6 +263,21 @@ def _motor_commands(it: Interpreter, run: list[Op]) -> Step:
     items = [(kind, n if kind == _ADDRESS else (MOTOR_VALUES[n] if kind == _READ else k))
              for kind, n, k in run]
     opens = any(kind == _OPEN for kind, _n, _k in run)
+    if items[0][0] is _ADDRESS:
+        # Each command's motor is named in the line (the cycle's ``#1O{}#2O{}…`` and
+        # ``#1P#2P…``): resolved once here, a run of one kind is a loop without branches.
+        commands, n = [], 0
+        for kind, arg in items:
+            if kind is _ADDRESS:
+                n = arg
+            else:
+                commands.append((kind, n, arg))
+        kinds = {kind for kind, _n, _arg in commands}
+        pairs = [(n, arg) for _kind, n, arg in commands]
+        if kinds == {_READ}:
+            return _motor_reads(motors, motor, pairs, last=n)
+        if kinds == {_OPEN}:
+            return _open_loops(it, motors, motor, pairs, last=n)
 
     def step(port: Port, values: list[str], out: list[str]) -> None:
         running = it.running_motors() if opens else None  # no command here starts or stops one
@@ -278,6 +293,37 @@ def _motor_commands(it: Interpreter, run: list[Op]) -> Step:
                 if port.motor in running:  # type: ignore[operator]
                     raise CommandError(1)
                 set_open_loop(m, value)
+
+    return step
+
+
+def _motor_reads(motors: dict[int, Motor], motor: Callable[[int], Motor],
+                 reads: list[tuple[int, Callable[[Motor], float]]], *, last: int) -> Step:
+    """A run of ``P``/``V``/``F`` reads of the motors named; ``last`` stays addressed."""
+
+    def step(port: Port, values: list[str], out: list[str]) -> None:
+        get = motors.get
+        out.extend([format_value(value(get(n) or motor(n))) for n, value in reads])
+        port.motor = last
+
+    return step
+
+
+def _open_loops(it: Interpreter, motors: dict[int, Motor], motor: Callable[[int], Motor],
+                writes: list[tuple[int, int]], *, last: int) -> Step:
+    """A run of ``O{v}`` commands (value slot numbers) to the motors named; ``last`` stays
+    addressed, or the motor of a command that fails."""
+
+    def step(port: Port, values: list[str], out: list[str]) -> None:
+        running = it.running_motors()  # no command here starts or stops a program
+        get = motors.get
+        for n, k in writes:
+            port.motor = n
+            value = _slot_value(values[k])
+            if n in running:
+                raise CommandError(1)
+            set_open_loop(get(n) or motor(n), value)
+        port.motor = last
 
     return step
 
