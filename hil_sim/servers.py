@@ -257,13 +257,14 @@ class EmulatorServer:
                 kind, conn = key.data
                 if kind == "wake":
                     return
-                if kind in _HOST_REQUESTS:
-                    rhythm.arrived(time.monotonic())
-                    served = True
+                woke = time.monotonic()
                 on = handlers.get(kind)
                 if on is None:
                     on = handlers[kind] = getattr(self, f"_on_{kind}")
                 on(key.fileobj, conn)
+                if kind in _HOST_REQUESTS:  # told after the reply: it is not in its path
+                    rhythm.arrived(woke)
+                    served = True
             if served and self.beside_host:
                 self._served_at = time.monotonic()
             elif served:
