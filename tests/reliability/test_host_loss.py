@@ -81,7 +81,8 @@ import sys
 from umac_ctrl.config import load_config
 from umac_ctrl.runtime.session import run_session
 cfg = load_config(sys.argv[1])
-run_session(cfg, sys.argv[2], expect_emulator=True, log_path=sys.argv[3])
+result = run_session(cfg, sys.argv[2], expect_emulator=True, log_path=sys.argv[3])
+print(result.stop_reason, result.abort_cause, result.loop, flush=True)  # why it ended by itself
 """
 
 
@@ -109,7 +110,7 @@ def one_trial(emulator: EmulatorProcess, ctl: Control, config, tmp_path, k: int)
     log = tmp_path / f"host{k}.mcap"
     child = subprocess.Popen([sys.executable, "-c", LOOP, str(config),
                               f"udp://{emulator.endpoints['udp']}", str(log)],
-                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE)
     try:
         while True:
@@ -138,6 +139,7 @@ def one_trial(emulator: EmulatorProcess, ctl: Control, config, tmp_path, k: int)
         if child.poll() is None:
             child.kill()
         child.wait()
+        child.stdout.close()
         child.stderr.close()
     # The host died without closing its log: what was flushed must still read back.
     cycles = read_log(log).state["cycle"]
