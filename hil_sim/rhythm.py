@@ -10,9 +10,9 @@ a sleeping server cannot (hil_sim.servers):
   the host computes (``Emulator.step_ahead``), so those ticks no longer stand in its way.
 
 Beside its host on one CPU the emulator does not poll; it uses the prediction to keep its servo
-ticks out of the host's turns (``EmulatorServer._host_turn_end``), and just before the turn
-ahead of the next request, while the host sleeps, it runs the ticks due before that request
-can come — before the lower envelope of the arrivals (``earliest``): a host is late on its
+ticks out of the host's turns (``EmulatorServer._host_turn_end``), and once the host has
+computed after a reply, while it sleeps, it runs the ticks due before the next request can
+come — before the lower envelope of the arrivals (``earliest``): a host is late on its
 deadlines by varying amounts, never early — and integrates the plant of those due by when it
 is expected (``EmulatorServer._ahead_of_request``).
 

@@ -136,7 +136,7 @@ class EmulatorServer:
         self._seq = itertools.count()
         self._rhythm = RequestRhythm()
         self._ahead_cost = 100e-6  # s per tick of step_ahead, smoothed (a first guess)
-        self._ahead_for = -math.inf  # beside the host: the request last integrated ahead of
+        self._ahead_for = -math.inf  # beside the host: the request last worked ahead of
         self._thread: threading.Thread | None = None
         self._stopping = False
         self._clocked = False  # this server's thread drives the emulator's servo clock
