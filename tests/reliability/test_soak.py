@@ -127,9 +127,14 @@ def test_soak(tmp_path):
     loop = result["loop"]
     served = loop["cycles"] + loop["missed"]
     missed = loop["missed"] / served
+    per_second = np.diff(steals)
+    steal = (f"host steal {steals[-1] - steals[0]:.2f} s, worst second {per_second.max():.2f} s, "
+             f"{int((per_second > 0.01).sum())} seconds over 10 ms")
+    # A run that ended early (a host stall trips the product's limits by design) says why.
+    assert proc.returncode == 0 and result["stop_reason"] == "completed", (
+        f"the soak ended after {loop['cycles']} cycles: {result['stop_reason']}; {steal}\n{err}")
     half = next(rss for t, rss in samples if t >= SECONDS / 2)
     growth = samples[-1][1] - half
-    per_second = np.diff(steals)
     limits = "product limits" if WATCHDOG_MS is WHEEL_LIMIT is None else (
         f"relaxed: watchdog {WATCHDOG_MS} ms, wheel limit {WHEEL_LIMIT} rad")
     print(f"\nsoak {SECONDS:g} s ({limits}): {result['stop_reason']}; "
@@ -137,11 +142,7 @@ def test_soak(tmp_path):
           f"p99 {loop['lateness_us']['p99']:.0f} us max {loop['lateness_us']['max']:.0f} us, "
           f"comm failures {loop['comm_failures']}; RSS {samples[0][1]:.1f} MB after warm-up, "
           f"{half:.1f} MB at half time -> {samples[-1][1]:.1f} MB at the end "
-          f"(max {max(s for _, s in samples):.1f} MB); "
-          f"host steal {steals[-1] - steals[0]:.2f} s, worst second {per_second.max():.2f} s, "
-          f"{int((per_second > 0.01).sum())} seconds over 10 ms")
-    assert proc.returncode == 0, err
-    assert result["stop_reason"] == "completed"
+          f"(max {max(s for _, s in samples):.1f} MB); {steal}")
     assert served == round(SECONDS * loop["rate_hz"])
     assert missed <= MAX_MISSED
     assert growth <= MAX_RSS_GROWTH_MB
