@@ -9,8 +9,9 @@
  *   hil_sim.plans.python_split_slots's parts, found by hand where the regex engine tried
  *   every position (tests/emulator/test_split_kernel.py).
  * - plain_floats: the loop's reading of a reply of plain decimals,
- *   umac_ctrl.pmac.codec.python_plain_floats's values from the conversion float() makes
- *   (PyOS_string_to_double), or None where it gives None (tests/pmac/test_plain_floats.py). */
+ *   umac_ctrl.pmac.codec.python_plain_floats's values, the doubles float() gives (short
+ *   decimals exactly by one division, the rest by PyOS_string_to_double), or None where it
+ *   gives None (tests/pmac/test_plain_floats.py). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
@@ -129,15 +130,56 @@ static int plain_char(char c) {
     return ('0' <= c && c <= '9') || c == '+' || c == '-' || c == '.';
 }
 
+/* The powers of ten up to 10**19, all exact doubles (every one to 10**22 is). */
+static const double exact_tens[] = {
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9,
+    1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19,
+};
+#define MAX_EXACT_INT 9007199254740992ULL /* 2**53 */
+
+/* 1 and *out for [+-]?(digits[.digits]|.digits) of at most 19 digits (so at most 19 after
+ * the point, and no overflow of 64 bits) that, read as one integer, fit in 53 bits; else 0.
+ * Such a decimal is that integer over a power of ten, both exact doubles, and one IEEE
+ * division rounds their quotient correctly: the double the correctly rounded
+ * PyOS_string_to_double gives, in a few dozen instructions where it takes several hundred.
+ * The cycle's replies are all such. */
+static int exact_decimal(const char *s, Py_ssize_t n, double *out) {
+    Py_ssize_t i = 0;
+    int negative = 0, digits = 0, after_point = 0, point = 0;
+    unsigned long long m = 0;
+    if (i < n && (s[i] == '+' || s[i] == '-')) negative = s[i++] == '-';
+    for (; i < n; i++) {
+        char c = s[i];
+        if ('0' <= c && c <= '9') {
+            if (++digits > 19) return 0;
+            m = 10 * m + (unsigned long long)(c - '0');
+            after_point += point;
+        } else if (c == '.' && !point) {
+            point = 1;
+        } else {
+            return 0;
+        }
+    }
+    if (digits == 0 || m > MAX_EXACT_INT) return 0;
+    double v = (double)m / exact_tens[after_point];
+    *out = negative ? -v : v;
+    return 1;
+}
+
 /* The float of one str, or -1 with *plain = 0 when it is not a plain decimal float() reads. */
 static double plain_value(PyObject *line, int *plain) {
     *plain = 0;
     Py_ssize_t n = PyUnicode_GET_LENGTH(line);
     if (n == 0 || !PyUnicode_IS_ASCII(line)) return -1.0;
     const char *text = (const char *)PyUnicode_DATA(line); /* NUL-terminated */
+    double v;
+    if (exact_decimal(text, n, &v)) {
+        *plain = 1;
+        return v;
+    }
     for (Py_ssize_t i = 0; i < n; i++)
         if (!plain_char(text[i])) return -1.0;
-    double v = PyOS_string_to_double(text, NULL, NULL); /* what float() reads */
+    v = PyOS_string_to_double(text, NULL, NULL); /* what float() reads */
     if (v == -1.0 && PyErr_Occurred()) {
         if (PyErr_ExceptionMatches(PyExc_ValueError))
             PyErr_Clear(); /* "1-2", "." : not a number, so not plain */
