@@ -11,7 +11,9 @@
  * - plain_floats: the loop's reading of a reply of plain decimals,
  *   umac_ctrl.pmac.codec.python_plain_floats's values, the doubles float() gives (short
  *   decimals exactly by one division, the rest by PyOS_string_to_double), or None where it
- *   gives None (tests/pmac/test_plain_floats.py). */
+ *   gives None (tests/pmac/test_plain_floats.py).
+ * - fixed_line: the loop's cycle line, umac_ctrl.pmac.codec.python_fixed_line's text,
+ *   character for character (tests/pmac/test_fixed_line.py). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
@@ -219,6 +221,138 @@ done:
     return out;
 }
 
+/* A growing ASCII text. */
+typedef struct {
+    char *text;
+    Py_ssize_t size, used;
+} Text;
+
+static int text_room(Text *t, Py_ssize_t more) {
+    if (t->used + more <= t->size) return 0;
+    Py_ssize_t size = 2 * (t->used + more);
+    char *text = PyMem_Realloc(t->text, (size_t)size);
+    if (text == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    t->text = text;
+    t->size = size;
+    return 0;
+}
+
+static int text_add(Text *t, const char *s, Py_ssize_t n) {
+    if (text_room(t, n) < 0) return -1;
+    memcpy(t->text + t->used, s, (size_t)n);
+    t->used += n;
+    return 0;
+}
+
+static int text_add_str(Text *t, PyObject *s) {
+    if (!PyUnicode_Check(s) || !PyUnicode_IS_ASCII(s)) {
+        PyErr_SetString(PyExc_TypeError, "fixed_line() parts must be ASCII str");
+        return -1;
+    }
+    return text_add(t, (const char *)PyUnicode_DATA(s), PyUnicode_GET_LENGTH(s));
+}
+
+/* The digits of u, with a point before the last `decimals` of them (zero-padded so that
+ * one digit stands before the point). */
+static int text_add_fixed(Text *t, unsigned long long u, int negative, int decimals) {
+    char digits[32];
+    char *p = digits + sizeof digits;
+    int count = 0;
+    do {
+        *--p = (char)('0' + u % 10);
+        u /= 10;
+        count++;
+    } while (u || count <= decimals);
+    if (text_room(t, count + 2) < 0) return -1;
+    if (negative) t->text[t->used++] = '-';
+    int whole = count - decimals;
+    memcpy(t->text + t->used, p, (size_t)whole);
+    t->used += whole;
+    if (decimals > 0) {
+        t->text[t->used++] = '.';
+        memcpy(t->text + t->used, p + whole, (size_t)decimals);
+        t->used += decimals;
+    }
+    return 0;
+}
+
+#define MAX_FIXED_DECIMALS 4 /* 5**4 times a 53-bit mantissa fits in 63 bits */
+#define FIXED_LIMIT 2147483648.0 /* 2**31: the shift below is then always to the right */
+
+/* f"{v:.{decimals}f}": for |v| < 2**31 from v's exact binary value, m * 2**e, times 10**d
+ * = m * 5**d * 2**(e + d) as one 64-bit integer shifted right, rounded half to even, as
+ * the correctly rounding dtoa does; anything else by PyOS_double_to_string itself. */
+static int text_add_value(Text *t, double v, int decimals) {
+    if (!(fabs(v) < FIXED_LIMIT)) { /* also NaN */
+        char *s = PyOS_double_to_string(v, 'f', decimals, 0, NULL);
+        if (s == NULL) return -1;
+        int failed = text_add(t, s, (Py_ssize_t)strlen(s));
+        PyMem_Free(s);
+        return failed;
+    }
+    int e;
+    double f = frexp(fabs(v), &e); /* |v| = f * 2**e, f in [0.5, 1) or 0 */
+    unsigned long long scaled = (unsigned long long)ldexp(f, 53);
+    for (int i = 0; i < decimals; i++) scaled *= 5;
+    int shift = 53 - e - decimals; /* > 0 below 2**31 */
+    unsigned long long q = 0;
+    if (shift < 64) {
+        q = scaled >> shift;
+        unsigned long long rest = scaled & ((1ULL << shift) - 1), half = 1ULL << (shift - 1);
+        if (rest > half || (rest == half && (q & 1))) q++;
+    } /* else less than half the last place: 0 */
+    return text_add_fixed(t, q, signbit(v) != 0, decimals);
+}
+
+static PyObject *fixed_line(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *parts_arg, *values_arg, *last;
+    int decimals;
+    static PyObject *integer_spec = NULL; /* "d", as in f"{last:d}" */
+    if (!PyArg_ParseTuple(args, "OOiO:fixed_line", &parts_arg, &values_arg, &decimals, &last))
+        return NULL;
+    if (integer_spec == NULL && (integer_spec = PyUnicode_InternFromString("d")) == NULL)
+        return NULL;
+    if (decimals < 0 || decimals > MAX_FIXED_DECIMALS) {
+        PyErr_Format(PyExc_ValueError, "fixed_line() takes 0 to %d decimals",
+                     MAX_FIXED_DECIMALS);
+        return NULL;
+    }
+    PyObject *parts = PySequence_Fast(parts_arg, "fixed_line() parts must be a sequence");
+    if (parts == NULL) return NULL;
+    PyObject *values = PySequence_Fast(values_arg, "fixed_line() values must be a sequence");
+    PyObject *out = NULL, *last_text = NULL;
+    Text t = {NULL, 0, 0};
+    if (values == NULL) goto done;
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(values);
+    PyObject **part = PySequence_Fast_ITEMS(parts), **value = PySequence_Fast_ITEMS(values);
+    if (PySequence_Fast_GET_SIZE(parts) != n + 2) {
+        PyErr_SetString(PyExc_ValueError, "fixed_line() needs two parts more than values");
+        goto done;
+    }
+    if (text_room(&t, 256) < 0 || text_add_str(&t, part[0]) < 0) goto done;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = PyFloat_AsDouble(value[i]);
+        if ((v == -1.0 && PyErr_Occurred()) || text_add_value(&t, v, decimals) < 0
+            || text_add_str(&t, part[i + 1]) < 0)
+            goto done;
+    }
+    last_text = PyObject_Format(last, integer_spec);
+    if (last_text == NULL || text_add_str(&t, last_text) < 0
+        || text_add_str(&t, part[n + 1]) < 0)
+        goto done;
+    out = PyUnicode_FromStringAndSize(t.text, t.used);
+done:
+    PyMem_Free(t.text);
+    Py_XDECREF(last_text);
+    Py_XDECREF(values);
+    Py_DECREF(parts);
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"format_value", format_value, METH_O,
      "format_value(value) -> the number as the emulated PMAC prints it"},
@@ -226,14 +360,17 @@ static PyMethodDef methods[] = {
      "split_slots(line) -> (shape, numbers): the text around the slots, and their numbers"},
     {"plain_floats", plain_floats, METH_O,
      "plain_floats(lines) -> the floats of a list of plain decimals, or None"},
+    {"fixed_line", fixed_line, METH_VARARGS,
+     "fixed_line(parts, values, decimals, last) -> the parts with each value to decimals "
+     "places and the int last between them"},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_pmactext",
     "The PMAC text of the control cycle, compiled: the emulator's number printing and its "
-    "cut of a line into shape and numbers, the loop's reading of plain decimals, as their "
-    "Python references do them.",
+    "cut of a line into shape and numbers, the loop's writing of its line and reading of "
+    "plain decimals, as their Python references do them.",
     -1, methods,
 };
 

@@ -394,6 +394,26 @@ plain_floats: Callable[[Sequence[str]], list[float] | None] = (
     python_plain_floats if text_kernels is None else text_kernels.plain_floats)
 
 
+def python_fixed_line(parts: Sequence[str], values: Sequence[float], decimals: int,
+                      last: int) -> str:
+    """``parts[0]``, then each value to ``decimals`` places followed by the next part, then
+    ``last`` and the last part: a line's text with its numbers filled in, as str.format's
+    ``{:.4f}`` and ``{:d}`` write them. The reference of the compiled ``fixed_line``."""
+    if len(parts) != len(values) + 2:
+        raise ValueError("fixed_line() needs two parts more than values")
+    out = [parts[0]]
+    for value, part in zip(values, parts[1:], strict=False):
+        out += (f"{value:.{decimals}f}", part)
+    out += (f"{last:d}", parts[-1])
+    return "".join(out)
+
+
+#: ``python_fixed_line``, compiled where the install built src/umac_ctrl/_pmactext.c: the
+#: same text, for 0 to 4 decimals.
+fixed_line: Callable[[Sequence[str], Sequence[float], int, int], str] = (
+    python_fixed_line if text_kernels is None else text_kernels.fixed_line)
+
+
 def _ascii(data: bytes | bytearray, command: str) -> str:
     if data.translate(None, _PRINTABLE):
         raise PmacProtocolError(f"non-printable bytes in reply to {command!r}: {bytes(data)!r}")

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from umac_ctrl.pmac import commands, guard
-from umac_ctrl.pmac.codec import NUMBER, parse_number, plain_floats
+from umac_ctrl.pmac.codec import NUMBER, fixed_line, parse_number, plain_floats
 from umac_ctrl.pmac.commands import Command
 from umac_ctrl.pmac.errors import GuardError, PmacProtocolError
 from umac_ctrl.pmac.wire import (
@@ -76,8 +76,9 @@ class CycleExchange:
                                 commands.get_var("P", heartbeat_var)])
         self.n = len(self.motors)
         self.heartbeat_var, self.echo_var = int(heartbeat_var), int(echo_var)
-        writes = "".join(f"#{m}O{{:.{OUTPUT_DECIMALS}f}}" for m in self.motors)
-        self._template = f"{amps.text} {writes} P{self.heartbeat_var}={{:d}} {reads.text}"
+        # The text around the line's numbers: the outputs after each #nO, the heartbeat.
+        self._parts = (f"{amps.text} #{self.motors[0]}O", *(f"#{m}O" for m in self.motors[1:]),
+                       f" P{self.heartbeat_var}=", f" {reads.text}")
         self.expect_lines = 3 * self.n + 2
         # One regex over the whole reply is several times cheaper than one per value.
         self._shape = re.compile(rf"(?:{NUMBER.pattern}\r){{{self.expect_lines - 1}}}"
@@ -108,7 +109,7 @@ class CycleExchange:
         elif not 0 <= heartbeat <= MAX_HEARTBEAT:
             raise GuardError(f"refused: heartbeat {heartbeat} outside 0..{MAX_HEARTBEAT}")
         self._sent = heartbeat
-        return self._template.format(*vals, heartbeat)
+        return fixed_line(self._parts, vals, OUTPUT_DECIMALS, heartbeat)
 
     def is_current(self, lines: list[str]) -> bool:
         """False for a reply of the right length whose heartbeat read-back is not the one last
@@ -165,7 +166,7 @@ class CycleExchange:
 
     def request_bytes(self, heartbeat_digits: int = 11) -> int:
         """Worst-case bytes of the request line (every output ``-100.0000``), without framing."""
-        worst = self._template.format(*([-100.0] * self.n), 0)
+        worst = fixed_line(self._parts, [-100.0] * self.n, OUTPUT_DECIMALS, 0)
         return len(worst) - 1 + heartbeat_digits
 
 
