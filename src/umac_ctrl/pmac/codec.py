@@ -397,8 +397,9 @@ plain_floats: Callable[[Sequence[str]], list[float] | None] = (
 def python_fixed_line(parts: Sequence[str], values: Sequence[float], decimals: int,
                       last: int) -> str:
     """``parts[0]``, then each value to ``decimals`` places followed by the next part, then
-    ``last`` and the last part: a line's text with its numbers filled in, as str.format's
-    ``{:.4f}`` and ``{:d}`` write them. The reference of the compiled ``fixed_line``."""
+    the integer ``last`` and the last part: a line's text with its numbers filled in, as the
+    format specs ``.{decimals}f`` and ``d`` write them. The reference of the compiled
+    ``fixed_line``."""
     if len(parts) != len(values) + 2:
         raise ValueError("fixed_line() needs two parts more than values")
     out = [parts[0]]
