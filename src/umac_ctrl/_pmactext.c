@@ -32,15 +32,22 @@ static PyObject *taken(char *text, int strip) {
     return out;
 }
 
-/* str(n) for |n| < 1e15, written here: snprintf's "%lld" took about 1,100 instructions. */
-static PyObject *integer_text(long long n) {
-    char digits[24];
-    char *p = digits + sizeof digits;
-    unsigned long long u = n < 0 ? 0ULL - (unsigned long long)n : (unsigned long long)n;
+/* The decimal digits of u written backwards to end, at least min_count of them (zeros in
+ * front); returns where they start. 20 digits hold any 64-bit u. */
+static char *decimal_digits(unsigned long long u, char *end, int min_count) {
+    char *p = end;
     do {
         *--p = (char)('0' + u % 10);
         u /= 10;
-    } while (u);
+    } while (u || end - p < min_count);
+    return p;
+}
+
+/* str(n) for |n| < 1e15, written here: snprintf's "%lld" took about 1,100 instructions. */
+static PyObject *integer_text(long long n) {
+    char digits[24];
+    unsigned long long u = n < 0 ? 0ULL - (unsigned long long)n : (unsigned long long)n;
+    char *p = decimal_digits(u, digits + sizeof digits, 1);
     if (n < 0) *--p = '-';
     return PyUnicode_FromStringAndSize(p, digits + sizeof digits - p);
 }
@@ -221,20 +228,34 @@ done:
     return out;
 }
 
-/* A growing ASCII text. */
+/* A growing ASCII text, in its own array until it outgrows it (the cycle's line never does,
+ * so writing it allocates nothing but the str it becomes). */
 typedef struct {
     char *text;
     Py_ssize_t size, used;
+    char local[512];
 } Text;
+
+static void text_init(Text *t) {
+    t->text = t->local;
+    t->size = sizeof t->local;
+    t->used = 0;
+}
+
+static void text_free(Text *t) {
+    if (t->text != t->local) PyMem_Free(t->text);
+}
 
 static int text_room(Text *t, Py_ssize_t more) {
     if (t->used + more <= t->size) return 0;
     Py_ssize_t size = 2 * (t->used + more);
-    char *text = PyMem_Realloc(t->text, (size_t)size);
+    char *text = PyMem_Malloc((size_t)size);
     if (text == NULL) {
         PyErr_NoMemory();
         return -1;
     }
+    memcpy(text, t->text, (size_t)t->used);
+    text_free(t);
     t->text = text;
     t->size = size;
     return 0;
@@ -258,14 +279,9 @@ static int text_add_str(Text *t, PyObject *s) {
 /* The digits of u, with a point before the last `decimals` of them (zero-padded so that
  * one digit stands before the point). */
 static int text_add_fixed(Text *t, unsigned long long u, int negative, int decimals) {
-    char digits[32];
-    char *p = digits + sizeof digits;
-    int count = 0;
-    do {
-        *--p = (char)('0' + u % 10);
-        u /= 10;
-        count++;
-    } while (u || count <= decimals);
+    char digits[24];
+    char *p = decimal_digits(u, digits + sizeof digits, decimals + 1);
+    int count = (int)(digits + sizeof digits - p);
     if (text_room(t, count + 2) < 0) return -1;
     if (negative) t->text[t->used++] = '-';
     int whole = count - decimals;
@@ -325,7 +341,8 @@ static PyObject *fixed_line(PyObject *self, PyObject *args) {
     if (parts == NULL) return NULL;
     PyObject *values = PySequence_Fast(values_arg, "fixed_line() values must be a sequence");
     PyObject *out = NULL, *last_text = NULL;
-    Text t = {NULL, 0, 0};
+    Text t;
+    text_init(&t);
     if (values == NULL) goto done;
     Py_ssize_t n = PySequence_Fast_GET_SIZE(values);
     PyObject **part = PySequence_Fast_ITEMS(parts), **value = PySequence_Fast_ITEMS(values);
@@ -333,7 +350,7 @@ static PyObject *fixed_line(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "fixed_line() needs two parts more than values");
         goto done;
     }
-    if (text_room(&t, 256) < 0 || text_add_str(&t, part[0]) < 0) goto done;
+    if (text_add_str(&t, part[0]) < 0) goto done;
     for (Py_ssize_t i = 0; i < n; i++) {
         double v = PyFloat_AsDouble(value[i]);
         if ((v == -1.0 && PyErr_Occurred()) || text_add_value(&t, v, decimals) < 0
@@ -346,7 +363,7 @@ static PyObject *fixed_line(PyObject *self, PyObject *args) {
         goto done;
     out = PyUnicode_FromStringAndSize(t.text, t.used);
 done:
-    PyMem_Free(t.text);
+    text_free(&t);
     Py_XDECREF(last_text);
     Py_XDECREF(values);
     Py_DECREF(parts);

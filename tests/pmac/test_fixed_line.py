@@ -71,3 +71,11 @@ def test_what_python_refuses_it_refuses(parts, values, last, error) -> None:
 def test_the_kernel_takes_0_to_4_decimals(decimals: int) -> None:
     with pytest.raises(ValueError):
         fixed_line(PARTS, [1.0, 2.0], decimals, 0)
+
+
+def test_a_line_longer_than_the_kernel_s_own_array_is_written_whole() -> None:
+    parts = ("M" * 600, "#2O" * 200, " P1000=", " #1P" * 100)
+    values = [1e300, -(2.0**60)]
+    line = fixed_line(parts, values, 4, 10**30)
+    assert line == python_fixed_line(parts, values, 4, 10**30)
+    assert len(line) > 1500
