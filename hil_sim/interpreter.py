@@ -579,11 +579,18 @@ def open_loop(it: Interpreter, port: Port, value: float) -> None:
     set_open_loop(it._motor(port), value)
 
 
+#: What ``#nO{value}`` sets besides the output, as (attribute, value): no jog, open loop, no
+#: commanded motion. The compiled plan runner (hil_sim.plans) is handed the same table.
+OPEN_LOOP_STATE: tuple[tuple[str, object], ...] = (
+    ("jog_dir", 0), ("jog_target", None), ("mode", _OPEN_LOOP), ("cmd_vel", 0.0),
+    ("cmd_acc", 0.0),
+)
+
+
 def set_open_loop(m: Motor, value: float) -> None:
     """What ``#nO{value}`` does to motor ``m`` once permitted."""
-    m.jog_dir, m.jog_target = 0, None
-    m.mode = _OPEN_LOOP
-    m.cmd_vel = m.cmd_acc = 0.0
+    for name, v in OPEN_LOOP_STATE:
+        setattr(m, name, v)
     m.open_loop_pct = clamp_pct(value)
 
 
@@ -607,13 +614,12 @@ def _m_home(it: Interpreter, port: Port, sc: Scanner, out: list[str]) -> None:
     m.home_complete = True
 
 
-# What ``#nP``, ``#nV`` and ``#nF`` print of the addressed motor, in counts (hil_sim.plans
-# reads the same).
+#: What ``#nP``, ``#nV`` and ``#nF`` print of the addressed motor, in counts: the attribute
+#: (hil_sim.plans reads the same) ...
+MOTOR_FIELDS = {"P": "actual", "V": "velocity", "F": "following_error"}
+#: ... and its getter.
 MOTOR_VALUES: dict[str, Callable[[Motor], float]] = {
-    "P": attrgetter("actual"),
-    "V": attrgetter("velocity"),
-    "F": attrgetter("following_error"),
-}
+    letter: attrgetter(name) for letter, name in MOTOR_FIELDS.items()}
 
 
 def _motor_value(letter: str) -> Handler:

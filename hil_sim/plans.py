@@ -16,6 +16,12 @@ and so is a run of M-variable reads: a call per command was most of what a comma
 Anything else — and every line while a buffer is open, which stores lines instead of running
 them — goes to the interpreter (hil_sim.interpreter), the reference: tests/emulator/
 test_plans.py checks that both give the same replies and leave the same state.
+
+Where the install has the compiled kernels, a plan of the cycle's grammar also has a program
+for the compiled runner (``run_plan``, src/umac_ctrl/_pmactext.c), which does what its steps
+do without a bytecode per command: in place it took the cycle line's handling from about
+36 us to 19 (docs/benchmarks.md, 2026-12-24). It first checks everything a step could refuse
+or look up differently, and leaves such a line, unchanged, to the steps.
 """
 
 from __future__ import annotations
@@ -28,7 +34,9 @@ from collections.abc import Callable
 from hil_sim.framing import format_value
 from hil_sim.interpreter import (
     HOST_DATA_ERRORS,
+    MOTOR_FIELDS,
     MOTOR_VALUES,
+    OPEN_LOOP_STATE,
     CommandError,
     Interpreter,
     Port,
@@ -36,7 +44,15 @@ from hil_sim.interpreter import (
 )
 from hil_sim.memory import MOTOR_BLOCK, REG_STATUS1
 from hil_sim.plc import VAR_LIMITS, PmacSyntaxError
-from hil_sim.state import MAX_MOTORS, N_MOTORS, ST1_AMP_ENABLED, MDef, Motor, MotorMode
+from hil_sim.state import (
+    MAX_MOTORS,
+    N_MOTORS,
+    ST1_AMP_ENABLED,
+    ControllerState,
+    MDef,
+    Motor,
+    MotorMode,
+)
 from umac_ctrl.compiled import text_kernels
 
 MAX_PLANS = 256  # shapes remembered; a host sending ever new shapes only refills the cache
@@ -66,17 +82,26 @@ _MOTOR_OPS = (_ADDRESS, _OPEN, _READ)
 
 
 class Plan:
-    """The compiled steps of one shape."""
+    """The compiled steps of one shape, and its program for the compiled runner if it has one."""
 
-    __slots__ = ("events", "steps")
+    __slots__ = ("events", "program", "state", "steps")
 
-    def __init__(self, steps: list[Step], events: deque[str]) -> None:
+    def __init__(self, steps: list[Step], events: deque[str], state: ControllerState,
+                 program: Program | None) -> None:
         self.steps = steps
         self.events = events
+        self.state = state
+        self.program = program
 
     def run(self, port: Port, line: str, values: list[str]) -> Result:
         """Run on ``values`` (the line's slot texts): (data lines, ERR code or None), with
-        the interpreter's error handling (hil_sim.interpreter.Interpreter.run_line)."""
+        the interpreter's error handling (hil_sim.interpreter.Interpreter.run_line). The
+        compiled runner takes the line where it can; where it leaves it, having changed
+        nothing, the steps run it."""
+        if self.program is not None:
+            lines = run_plan(self.program, port, values, self.state)  # type: ignore[misc]
+            if lines is not None:
+                return lines, None
         out: list[str] = []
         try:
             for step in self.steps:
@@ -137,10 +162,12 @@ def compile_shape(shape: tuple[str, ...], it: Interpreter) -> Plan | None:
         return None
     text = "".join(part + _HOLE if i % 2 else part for i, part in enumerate(shape))
     try:
-        steps = _Compiler(text.upper(), it).steps()
+        ops = _Compiler(text.upper(), it).ops()
     except ValueError:  # a number int() refuses: the interpreter says what to answer
         return None
-    return None if steps is None else Plan(steps, it.core.events)
+    if ops is None:
+        return None
+    return Plan(_steps(it, ops), it.core.events, it.state, compiled_program(it, ops))
 
 
 class _Compiler:
@@ -170,12 +197,12 @@ class _Compiler:
             return self.slot - 1
         return None
 
-    def steps(self) -> list[Step] | None:
+    def ops(self) -> list[Op] | None:
         ops: list[Op] = []
         while True:
             self._blank()
             if self.i >= len(self.s):
-                return _steps(self.it, ops)
+                return ops
             op = self._command()
             if op is None:
                 return None
@@ -226,6 +253,55 @@ class _Compiler:
         if self.s[self.i : self.i + 1] in tuple(_OPERATORS):
             return None
         return "P=", n, k
+
+
+# ---------------------------------------------------------------------- compiled programs
+#: The compiled plan runner (src/umac_ctrl/_pmactext.c), or None where the install has no
+#: kernels: then every plan runs its steps. It runs a program of the operations below in
+#: its order on the line's numbers, or, where a step could refuse the line or would look
+#: anything up differently, returns None before it changes anything.
+run_plan: Callable[[Program, Port, list[str], ControllerState], list[str] | None] | None = (
+    None if text_kernels is None else text_kernels.run_plan)
+_AMP_BIT, _OPEN_LOOP, _SET_P, _MOTOR_READ, _P_READ = range(5)  # run_plan's operations
+#: (operations, whether one writes an output, how many read, the killed mode, what an
+#: output sets besides itself, the motor left addressed or None, the amplifier bits).
+Program = tuple[tuple[tuple[object, ...], ...], bool, int, MotorMode,
+                tuple[tuple[str, object], ...], int | None, dict[MDef, int]]
+
+
+def compiled_program(it: Interpreter, ops: list[Op]) -> Program | None:
+    """``ops`` as a program of the compiled runner, or None where it has none for them: the
+    runner reads amplifier bits (Mn39 as the cycle defines it) and P-variables, writes
+    P-variables, and writes and reads servoed motors each named by a ``#n`` before it. An
+    M-variable read keeps the definition last seen and its motor, as the step does; a line
+    that comes when one is not an amplifier bit is left to the steps."""
+    if run_plan is None:
+        return None
+    st = it.state
+    program: list[tuple[object, ...]] = []
+    reads, opens, motor = 0, False, None
+    for kind, arg, k in ops:
+        if kind == _ADDRESS:
+            if arg not in st.motors:
+                return None  # motors 9-32: a fresh throwaway one per command (state.motor)
+            motor = arg
+        elif kind in (_OPEN, _READ) and motor is None:
+            return None  # the port's motor, whichever it is when the line comes
+        elif kind == _OPEN:
+            program.append((_OPEN_LOOP, motor, k))
+            opens = True
+        elif kind == _READ:
+            program.append((_MOTOR_READ, motor, MOTOR_FIELDS[arg]))  # type: ignore[index]
+        elif kind == "P=":
+            program.append((_SET_P, arg, k))
+        elif kind == "P":
+            program.append((_P_READ, arg))
+        elif kind == "M" and (amp := _AMP_BITS.get(st.mdefs.get(arg))) is not None:  # type: ignore[arg-type]
+            program.append((_AMP_BIT, arg, [st.mdefs[arg], amp]))  # type: ignore[index]
+        else:
+            return None  # an I-variable's print format, an M-variable read through memory
+        reads += kind in (_READ, "P", "M")
+    return tuple(program), opens, reads, MotorMode.KILLED, OPEN_LOOP_STATE, motor, _AMP_BITS
 
 
 # ---------------------------------------------------------------------- steps

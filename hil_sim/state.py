@@ -51,7 +51,7 @@ ST2_FATAL_FE = 1 << 2
 ST2_IN_POSITION = 1 << 0
 
 
-@dataclass
+@dataclass(slots=True)
 class Motor:
     """One motor's servo and trajectory state, in counts and servo cycles."""
 
@@ -95,7 +95,7 @@ class AxisDef:
         return f"{format_value(self.scale)}{self.axis}{off}"
 
 
-@dataclass
+@dataclass(slots=True)
 class CoordSystem:
     """A coordinate system: axis definitions, the running program, feed override."""
 

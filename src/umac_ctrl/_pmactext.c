@@ -13,7 +13,10 @@
  *   decimals exactly by one division, the rest by PyOS_string_to_double), or None where it
  *   gives None (tests/pmac/test_plain_floats.py).
  * - fixed_line: the loop's cycle line, umac_ctrl.pmac.codec.python_fixed_line's text,
- *   character for character (tests/pmac/test_fixed_line.py). */
+ *   character for character (tests/pmac/test_fixed_line.py).
+ * - run_plan: the emulator's run of a planned line of the cycle's grammar, the replies and
+ *   state of hil_sim.plans's steps, or None before any change where those steps could
+ *   refuse or look anything up differently (tests/emulator/test_plans.py). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
@@ -370,6 +373,209 @@ done:
     return out;
 }
 
+/* run_plan: the operations of hil_sim.plans.compiled_program, in its order. */
+enum { OP_AMP_BIT, OP_OPEN_LOOP, OP_SET_P, OP_MOTOR_READ, OP_P_READ };
+#define MAX_PLAN_SLOTS 64
+
+static PyObject *s_motors, *s_p, *s_mdefs, *s_cs, *s_runner, *s_motor, *s_mode,
+    *s_open_loop_pct, *s_zero, *s_one;
+
+/* The op's item i: a motor of st.motors (borrowed), or NULL when st has no such motor. */
+static PyObject *op_motor(PyObject *op, PyObject *motors) {
+    return PyDict_GetItemWithError(motors, PyTuple_GET_ITEM(op, 1));
+}
+
+/* 1 when o is an int in [0, size), else 0. */
+static int valid_index(PyObject *o, Py_ssize_t size) {
+    Py_ssize_t i = PyLong_AsSsize_t(o);
+    if (i == -1 && PyErr_Occurred()) {
+        PyErr_Clear();
+        return 0;
+    }
+    return 0 <= i && i < size;
+}
+
+/* 1 when every coordinate system of st.cs is without a running program, 0 else, -1 error. */
+static int none_running(PyObject *cs) {
+    PyObject *key, *value;
+    Py_ssize_t pos = 0;
+    while (PyDict_Next(cs, &pos, &key, &value)) {
+        PyObject *runner = PyObject_GetAttr(value, s_runner);
+        if (runner == NULL) return -1;
+        int idle = runner == Py_None;
+        Py_DECREF(runner);
+        if (!idle) return 0;
+    }
+    return 1;
+}
+
+/* What may refuse or read differently is checked first, so that a line either runs whole
+ * here or is left untouched to the steps: the slots' numbers finite, no program running when
+ * the line writes an output, each Mn still the definition compiled, each motor and P-variable
+ * there. Returns 1 to run, 0 to leave, -1 on error. */
+static int plan_ready(PyObject *ops, int opens, PyObject *values, PyObject *motors,
+                      PyObject *p, PyObject *mdefs, PyObject *cs, PyObject *amp_bits,
+                      double *numbers) {
+    Py_ssize_t n_slots = PyList_GET_SIZE(values);
+    if (n_slots > MAX_PLAN_SLOTS) return 0;
+    for (Py_ssize_t i = 0; i < n_slots; i++) {
+        PyObject *text = PyList_GET_ITEM(values, i);
+        int plain;
+        if (!PyUnicode_Check(text)) return 0;
+        numbers[i] = plain_value(text, &plain);
+        if (!plain) return PyErr_Occurred() ? -1 : 0;
+        if (!isfinite(numbers[i])) return 0; /* hundreds of digits: the steps refuse it */
+    }
+    if (opens) {
+        int idle = none_running(cs);
+        if (idle <= 0) return idle;
+    }
+    Py_ssize_t n_ops = PyTuple_GET_SIZE(ops);
+    for (Py_ssize_t i = 0; i < n_ops; i++) {
+        PyObject *op = PyTuple_GET_ITEM(ops, i);
+        if (!PyTuple_Check(op) || PyTuple_GET_SIZE(op) < 2) return 0;
+        long kind = PyLong_AsLong(PyTuple_GET_ITEM(op, 0));
+        if (kind == -1 && PyErr_Occurred()) return -1;
+        if (kind != OP_P_READ && PyTuple_GET_SIZE(op) < 3) return 0;
+        if (kind == OP_OPEN_LOOP || kind == OP_MOTOR_READ) {
+            if (op_motor(op, motors) == NULL) return PyErr_Occurred() ? -1 : 0;
+            if (kind == OP_OPEN_LOOP && !valid_index(PyTuple_GET_ITEM(op, 2), n_slots))
+                return 0;
+        } else if (kind == OP_AMP_BIT) {
+            /* [definition, motor]: the definition last seen, and the motor whose amplifier
+             * bit it is; a new definition is looked up (hashing one costs, comparing not) */
+            PyObject *seen = PyTuple_GET_ITEM(op, 2);
+            if (!PyList_Check(seen) || PyList_GET_SIZE(seen) != 2) return 0;
+            PyObject *d = PyDict_GetItemWithError(mdefs, PyTuple_GET_ITEM(op, 1));
+            if (d == NULL) return PyErr_Occurred() ? -1 : 0;
+            if (d != PyList_GET_ITEM(seen, 0)) {
+                PyObject *motor = PyDict_GetItemWithError(amp_bits, d);
+                if (motor == NULL) return PyErr_Occurred() ? -1 : 0; /* read through memory */
+                if (PyList_SetItem(seen, 0, Py_NewRef(d)) < 0
+                    || PyList_SetItem(seen, 1, Py_NewRef(motor)) < 0)
+                    return -1;
+            }
+            if (PyDict_GetItemWithError(motors, PyList_GET_ITEM(seen, 1)) == NULL)
+                return PyErr_Occurred() ? -1 : 0;
+        } else if (kind == OP_SET_P || kind == OP_P_READ) {
+            if (!valid_index(PyTuple_GET_ITEM(op, 1), PyList_GET_SIZE(p))) return 0;
+            if (kind == OP_SET_P && !valid_index(PyTuple_GET_ITEM(op, 2), n_slots)) return 0;
+        } else {
+            return PyErr_Occurred() ? -1 : 0;
+        }
+    }
+    return 1;
+}
+
+/* #nO{v}: the open-loop state, then the output limited to +-100 % (hil_sim.servo.clamp_pct). */
+static int open_loop(PyObject *m, PyObject *open_state, double v) {
+    Py_ssize_t n = PyTuple_GET_SIZE(open_state);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *pair = PyTuple_GET_ITEM(open_state, i);
+        if (PyObject_SetAttr(m, PyTuple_GET_ITEM(pair, 0), PyTuple_GET_ITEM(pair, 1)) < 0)
+            return -1;
+    }
+    PyObject *pct = PyFloat_FromDouble(v < -100.0 ? -100.0 : (v > 100.0 ? 100.0 : v));
+    if (pct == NULL) return -1;
+    int rc = PyObject_SetAttr(m, s_open_loop_pct, pct);
+    Py_DECREF(pct);
+    return rc;
+}
+
+/* The data line of one read op, a new reference (NULL on error). */
+static PyObject *read_text(PyObject *op, long kind, PyObject *motors, PyObject *p,
+                           PyObject *killed) {
+    if (kind == OP_AMP_BIT) {
+        PyObject *m = PyDict_GetItemWithError(motors, PyList_GET_ITEM(PyTuple_GET_ITEM(op, 2), 1));
+        PyObject *mode = m == NULL ? NULL : PyObject_GetAttr(m, s_mode);
+        if (mode == NULL) return NULL;
+        PyObject *text = Py_NewRef(mode == killed ? s_zero : s_one);
+        Py_DECREF(mode);
+        return text;
+    }
+    if (kind == OP_P_READ)
+        return format_value(NULL, PyList_GET_ITEM(p, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 1))));
+    PyObject *m = op_motor(op, motors);
+    PyObject *value = m == NULL ? NULL : PyObject_GetAttr(m, PyTuple_GET_ITEM(op, 2));
+    if (value == NULL) return NULL;
+    PyObject *text = format_value(NULL, value);
+    Py_DECREF(value);
+    return text;
+}
+
+static int run_ops(PyObject *ops, PyObject *motors, PyObject *p, PyObject *killed,
+                   PyObject *open_state, const double *numbers, PyObject *out) {
+    Py_ssize_t n_ops = PyTuple_GET_SIZE(ops), line = 0;
+    for (Py_ssize_t i = 0; i < n_ops; i++) {
+        PyObject *op = PyTuple_GET_ITEM(ops, i);
+        long kind = PyLong_AsLong(PyTuple_GET_ITEM(op, 0));
+        if (kind == OP_OPEN_LOOP) {
+            PyObject *m = op_motor(op, motors); /* there: plan_ready saw it, nothing ran since */
+            if (m == NULL || open_loop(m, open_state,
+                                       numbers[PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 2))]) < 0)
+                return -1;
+        } else if (kind == OP_SET_P) {
+            PyObject *v = PyFloat_FromDouble(numbers[PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 2))]);
+            if (v == NULL || PyList_SetItem(p, PyLong_AsSsize_t(PyTuple_GET_ITEM(op, 1)), v) < 0)
+                return -1;
+        } else {
+            PyObject *text = read_text(op, kind, motors, p, killed);
+            if (text == NULL) return -1;
+            if (line >= PyList_GET_SIZE(out)) {
+                Py_DECREF(text);
+                PyErr_SetString(PyExc_ValueError, "run_plan: more reads than the program says");
+                return -1;
+            }
+            PyList_SET_ITEM(out, line++, text);
+        }
+    }
+    if (line != PyList_GET_SIZE(out)) {
+        PyErr_SetString(PyExc_ValueError, "run_plan: fewer reads than the program says");
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *run_plan(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *program, *port, *values, *st;
+    if (!PyArg_ParseTuple(args, "O!OO!O:run_plan", &PyTuple_Type, &program, &port,
+                          &PyList_Type, &values, &st))
+        return NULL;
+    PyObject *ops, *killed, *open_state, *last, *amp_bits;
+    int opens;
+    Py_ssize_t n_reads;
+    if (!PyArg_ParseTuple(program, "O!pnOO!OO!:run_plan program", &PyTuple_Type, &ops, &opens,
+                          &n_reads, &killed, &PyTuple_Type, &open_state, &last, &PyDict_Type,
+                          &amp_bits))
+        return NULL;
+    PyObject *motors = PyObject_GetAttr(st, s_motors), *p = PyObject_GetAttr(st, s_p);
+    PyObject *mdefs = PyObject_GetAttr(st, s_mdefs), *cs = PyObject_GetAttr(st, s_cs);
+    PyObject *out = NULL;
+    double numbers[MAX_PLAN_SLOTS];
+    if (motors == NULL || p == NULL || mdefs == NULL || cs == NULL) goto done;
+    if (!PyDict_Check(motors) || !PyList_Check(p) || !PyDict_Check(mdefs) || !PyDict_Check(cs)) {
+        out = Py_NewRef(Py_None);
+        goto done;
+    }
+    int ready = plan_ready(ops, opens, values, motors, p, mdefs, cs, amp_bits, numbers);
+    if (ready <= 0) {
+        if (ready == 0) out = Py_NewRef(Py_None);
+        goto done;
+    }
+    out = PyList_New(n_reads);
+    if (out == NULL) goto done;
+    if (run_ops(ops, motors, p, killed, open_state, numbers, out) < 0
+        || (last != Py_None && PyObject_SetAttr(port, s_motor, last) < 0))
+        Py_CLEAR(out);
+done:
+    Py_XDECREF(motors);
+    Py_XDECREF(p);
+    Py_XDECREF(mdefs);
+    Py_XDECREF(cs);
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"format_value", format_value, METH_O,
      "format_value(value) -> the number as the emulated PMAC prints it"},
@@ -380,6 +586,9 @@ static PyMethodDef methods[] = {
     {"fixed_line", fixed_line, METH_VARARGS,
      "fixed_line(parts, values, decimals, last) -> the parts with each value to decimals "
      "places and the int last between them"},
+    {"run_plan", run_plan, METH_VARARGS,
+     "run_plan(program, port, values, state) -> the data lines of a planned line run here, "
+     "or None, having changed nothing, where its steps must run it"},
     {NULL, NULL, 0, NULL},
 };
 
@@ -391,4 +600,13 @@ static struct PyModuleDef module = {
     -1, methods,
 };
 
-PyMODINIT_FUNC PyInit__pmactext(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__pmactext(void) {
+    struct { PyObject **name; const char *text; } names[] = {
+        {&s_motors, "motors"}, {&s_p, "p"}, {&s_mdefs, "mdefs"}, {&s_cs, "cs"},
+        {&s_runner, "runner"}, {&s_motor, "motor"}, {&s_mode, "mode"},
+        {&s_open_loop_pct, "open_loop_pct"}, {&s_zero, "0"}, {&s_one, "1"},
+    };
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
+        if ((*names[i].name = PyUnicode_InternFromString(names[i].text)) == NULL) return NULL;
+    return PyModule_Create(&module);
+}

@@ -1,5 +1,6 @@
 """Plans (hil_sim.plans) against the interpreter: the same replies and the same state after
-every line, over the interpreter's own cases, hand-picked state changes and random lines."""
+every line, over the interpreter's own cases, hand-picked state changes and random lines —
+each run by the compiled plan runner where it takes the line, and by the plans' steps alone."""
 
 from __future__ import annotations
 
@@ -10,10 +11,12 @@ import test_interpreter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hil_sim import plans
 from hil_sim.emulator import Emulator
 from hil_sim.memory import read_m
 from hil_sim.plans import _AMP_BITS
 from hil_sim.state import MotorMode
+from umac_ctrl.compiled import text_kernels
 
 CYCLE = ("M139M239M339M439M539M639 #1O{0}#2O{1}#3O{2}#4O{3}#5O{4}#6O{5} P1000={6} "
          "#1P#2P#3P#4P#5P#6P #1V#2V#3V#4V#5V#6V P1001 P1000")  # fmt: skip
@@ -58,6 +61,34 @@ def state_of(emu: Emulator) -> dict:
     }  # fmt: skip
 
 
+class Runs:
+    """The compiled runner, counting the lines it ran and those it left to the steps."""
+
+    def __init__(self) -> None:
+        self.ran = self.left = 0
+
+    def __call__(self, program, port, values, state):
+        lines = text_kernels.run_plan(program, port, values, state)
+        if lines is None:
+            self.left += 1
+        else:
+            self.ran += 1
+        return lines
+
+
+@pytest.fixture(autouse=True, params=["compiled", "steps"])
+def runs(request, monkeypatch):
+    """Every test twice: with the compiled runner where the install has it, and without."""
+    if request.param == "steps":
+        monkeypatch.setattr(plans, "run_plan", None)
+        return None
+    if text_kernels is None:
+        pytest.skip("the install has no compiled kernels")
+    counter = Runs()
+    monkeypatch.setattr(plans, "run_plan", counter)
+    return counter
+
+
 @pytest.fixture
 def pair(cfg):
     return Pair(cfg)
@@ -72,7 +103,7 @@ def test_interpreter_cases_give_the_same_replies_and_state(pair, setup, line, _r
     pair.run(line)  # the second time through its plan, when it has one
 
 
-def test_the_cycle_line_is_planned_and_follows_the_motors(pair):
+def test_the_cycle_line_is_planned_and_follows_the_motors(pair, runs):
     pair.run(AMP_DEFS)
     pair.run("#1J/#2J/#3J/#4J/#5J/#6J/")
     for k in range(20):
@@ -81,8 +112,63 @@ def test_the_cycle_line_is_planned_and_follows_the_motors(pair):
         assert reply.count(b"\r") == 20 and reply.endswith(f"\r{k}\r\x06".encode())
         pair.ticks(2)
     assert [p for p in pair.plan.core.plans._plans.values() if p is not None]
+    if runs is not None:
+        assert (runs.ran, runs.left) == (20, 0)  # every one, the first once it is compiled
     pair.run("#1K#2K")  # killed motors read 0 in their Mn39
     assert pair.run("M139M239M339") == b"0\r0\r1\r\x06"
+
+
+def test_the_compiled_runner_leaves_a_line_it_cannot_run_whole_to_the_steps(pair, runs):
+    """A program running, a number out of range, an M-variable defined anew: the runner
+    changes nothing and the steps answer (and refuse) as the interpreter; once the cause is
+    gone, the runner takes the line again, from the new definitions."""
+    pair.run(AMP_DEFS)
+    pair.run("OPEN PROG 1 CLEAR")
+    pair.run("DWELL 10000")
+    pair.run("CLOSE")
+    pair.run("#1J/ #2J/")
+    line = "M139M239 #2O{} P7={} #2P#2V#2F P7 #1O0"
+    pair.run(line.format(1.5, 1))
+    pair.run("&1#1->1000X #1J/ &1B1R")
+    assert pair.run(line.format(2.5, 2)).endswith(b"\x07ERR001\r")  # #1 is in &1, which runs
+    pair.run("&1A")
+    pair.run(line.format(3.5, 3))
+    pair.run(line.format("9" * 400, 4))  # the steps refuse it at #2O
+    pair.run("M139->X:$0000B0,18,1")  # the open-loop bit: an M-variable read through memory
+    pair.run(line.format(4.5, 5))
+    pair.run(AMP_DEFS)  # the amplifier bit again, a new definition of it
+    pair.run(line.format(5.5, 6))
+    pair.run(line.format(6.5, 7))
+    if runs is not None:
+        # left: the running program, the number out of range, M139 through memory
+        assert (runs.ran, runs.left) == (4, 3)
+
+
+@pytest.mark.skipif(text_kernels is None, reason="the install has no compiled kernels")
+def test_the_compiled_runner_refuses_a_malformed_program(pair):
+    emu = pair.plan
+    port, st = emu._default_session.port, emu.core.state
+    with pytest.raises(TypeError):
+        text_kernels.run_plan((), port, [], st)
+    with pytest.raises(TypeError):
+        text_kernels.run_plan(((), False, 0, None, (), None), port, [], st)  # no amplifier bits
+
+    def program(*ops, reads=0):
+        return ops, False, reads, MotorMode.KILLED, (), None, _AMP_BITS
+
+    with pytest.raises(ValueError, match="fewer reads"):
+        text_kernels.run_plan(program(reads=1), port, [], st)
+    with pytest.raises(ValueError, match="more reads"):
+        text_kernels.run_plan(program((plans._P_READ, 1)), port, [], st)
+    assert text_kernels.run_plan(program((9, 1)), port, [], st) is None  # no such operation
+    assert text_kernels.run_plan(program((plans._P_READ, 8192), reads=1), port, [], st) is None
+    assert text_kernels.run_plan(program((plans._AMP_BIT, 139, None), reads=1),
+                                 port, [], st) is None  # no [definition, motor]
+    for slot in (-1, 1, "0"):  # one slot: 0 is the only one
+        assert text_kernels.run_plan(program((plans._SET_P, 1, slot)), port, ["5"], st) is None
+        assert text_kernels.run_plan(program((plans._OPEN_LOOP, 1, slot)), port, ["5"],
+                                     st) is None
+    assert text_kernels.run_plan(program([plans._P_READ, 1], reads=1), port, [], st) is None
 
 
 def test_an_open_buffer_takes_a_planned_line_into_the_program(pair):
