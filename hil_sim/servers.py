@@ -36,7 +36,6 @@ import json
 import math
 import os
 import random
-import selectors
 import socket
 import threading
 import time
@@ -47,6 +46,7 @@ from typing import Any
 from hil_sim.emulator import Emulator
 from hil_sim.ethernet import ERR_FRAMING, EthernetSession, FramingError, request_size
 from hil_sim.faults import FaultConfig, FaultConfigError, FaultInjector
+from hil_sim.readers import Readers
 from hil_sim.rhythm import POLL_LEAD_S, POLL_TAIL_S, RequestRhythm
 from hil_sim.stamps import ANCILLARY_SIZE, arrival, enable
 
@@ -124,9 +124,8 @@ class EmulatorServer:
         self._served_at = -math.inf  # when the host's last request had been answered
         self.faults = faults or FaultConfig()
         self.injector = FaultInjector(self.faults, random.Random(seed))
-        # select(2) has a microsecond timeout; epoll and poll round it up to a millisecond,
-        # which would make every wake-up for a 443-µs servo tick a late one.
-        self._sel = selectors.SelectSelector()
+        # select(2) (hil_sim.readers): a wake-up for a 443-µs servo tick on time.
+        self._sel = Readers()
         self._wake_r, self._wake_w = socket.socketpair()
         self._sockets: list[socket.socket] = []
         self._tcp_conns: dict[int, _TcpConn] = {}
@@ -146,7 +145,7 @@ class EmulatorServer:
         self._pty_link: dict[str, Any] = {}
         self._serial = emulator.serial_session()
         try:
-            self._sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None))
+            self._sel.register(self._wake_r, ("wake", None))
             if tcp is not None:
                 self._listen("tcp", tcp, "accept")
             if udp is not None:
@@ -167,7 +166,7 @@ class EmulatorServer:
         sock.bind(address)
         sock.listen(16)
         sock.setblocking(False)
-        self._sel.register(sock, selectors.EVENT_READ, (kind, None))
+        self._sel.register(sock, (kind, None))
         self.endpoints[name] = _endpoint_text(sock)
 
     def _bind_udp(self, address: tuple[str, int]) -> socket.socket:
@@ -176,7 +175,7 @@ class EmulatorServer:
         sock.bind(address)
         sock.setblocking(False)
         enable(sock)
-        self._sel.register(sock, selectors.EVENT_READ, ("udp", None))
+        self._sel.register(sock, ("udp", None))
         self.endpoints["udp"] = _endpoint_text(sock)
         return sock
 
@@ -185,7 +184,7 @@ class EmulatorServer:
         self._pty_master, self._pty_slave = master, slave
         tty.setraw(slave)
         os.set_blocking(master, False)
-        self._sel.register(master, selectors.EVENT_READ, ("pty", None))
+        self._sel.register(master, ("pty", None))
         self.endpoints["pty"] = os.ttyname(slave)
 
     # ------------------------------------------------------------------ lifecycle
@@ -253,15 +252,14 @@ class EmulatorServer:
                 wake = min(wake, self._pending[0][0])
             # Every request then runs the ticks due at its arrival first (Emulator._now).
             served = False
-            for key, _mask in self._wait(wake):
-                kind, conn = key.data
+            for fileobj, (kind, conn) in self._wait(wake):
                 if kind == "wake":
                     return
                 woke = time.monotonic()
                 on = handlers.get(kind)
                 if on is None:
                     on = handlers[kind] = getattr(self, f"_on_{kind}")
-                on(key.fileobj, conn)
+                on(fileobj, conn)
                 if kind in _HOST_REQUESTS:  # told after the reply: it is not in its path
                     rhythm.arrived(woke)
                     served = True
@@ -370,7 +368,7 @@ class EmulatorServer:
         enable(client)
         conn = _TcpConn(client, self.emulator.ethernet_session())
         self._tcp_conns[client.fileno()] = conn
-        self._sel.register(client, selectors.EVENT_READ, ("tcp", conn))
+        self._sel.register(client, ("tcp", conn))
 
     def _on_tcp(self, sock: socket.socket, conn: _TcpConn) -> None:
         try:
@@ -381,6 +379,14 @@ class EmulatorServer:
             self._drop_tcp(conn)
             return
         arrived = arrival(ancdata)
+        if not conn.buffer and not conn.closing:
+            try:
+                whole = request_size(data) == len(data)
+            except FramingError:
+                whole = False  # answered below, as from the buffer
+            if whole:  # one request in one read, as every cycle's: no copies through the buffer
+                self._serve_tcp(conn, data, arrived)
+                return
         conn.buffer += data
         while not conn.closing:
             try:
@@ -394,11 +400,17 @@ class EmulatorServer:
                 return
             packet = bytes(conn.buffer[:size])
             del conn.buffer[:size]
-            reply = self.emulator.handle_on(conn.session, packet, arrived)
-            out = self.injector.apply(reply, conn.link)
-            if out.close:
-                conn.closing = True
+            self._serve_tcp(conn, packet, arrived)
+
+    def _serve_tcp(self, conn: _TcpConn, packet: bytes, arrived: float | None) -> None:
+        reply = self.emulator.handle_on(conn.session, packet, arrived)
+        out = self.injector.apply(reply, conn.link)
+        if out.close:
+            conn.closing = True
+        if out.delay_s > 0.0:
             self._schedule(out.delay_s, lambda c=conn, o=out: self._deliver_tcp(c, o))
+        else:  # every cycle's path: no closure, no schedule
+            self._deliver_tcp(conn, out)
 
     def _deliver_tcp(self, conn: _TcpConn, out: Any) -> None:
         if out.close and conn.sock.fileno() >= 0:
@@ -491,7 +503,7 @@ class EmulatorServer:
         client.settimeout(2.0)
         conn = _ControlConn(client)
         self._control_conns[client.fileno()] = conn
-        self._sel.register(client, selectors.EVENT_READ, ("control", conn))
+        self._sel.register(client, ("control", conn))
 
     def _on_control(self, sock: socket.socket, conn: _ControlConn) -> None:
         try:

@@ -64,7 +64,7 @@ def test_in_the_window_a_request_is_read_at_once_and_none_ends_at_the_wake(idle_
         _expect_next_in(server, 0.0)
         client.send(getresponse("I10"))
         ready = server._wait(time.monotonic() + 1.0)
-        assert [key.data[0] for key, _events in ready] == ["udp"]
+        assert [kind for _sock, (kind, _conn) in ready] == ["udp"]
         server._udp.recvfrom(2048)
         # Nothing more comes: polling gives up at the window's tail (or the wake), empty.
         assert server._wait(time.monotonic() + 0.002) == []
