@@ -125,12 +125,15 @@ class Pmac:
         """^A: abort all programs and moves."""
         self.query(commands.abort_all())
 
-    def exchange(self, xch: CycleExchange, outputs_pct: np.ndarray, heartbeat: int) -> CycleReading:
+    def exchange(self, xch: CycleExchange, outputs_pct: np.ndarray, heartbeat: int,
+                 line: str | None = None) -> CycleReading:
         """The cycle: read the amplifier bits, write outputs and heartbeat, read positions,
         velocities, the echo and the heartbeat back — exactly one request and one reply; never
         re-sent (it writes). A late duplicate of an earlier cycle's reply is skipped; a reply
-        that is still not this cycle's raises PmacProtocolError ("stale reply")."""
-        line = xch.encode(outputs_pct, heartbeat)
+        that is still not this cycle's raises PmacProtocolError ("stale reply"). ``line``:
+        ``xch.encode(outputs_pct, heartbeat)`` written ahead, or None to write it now."""
+        if line is None:
+            line = xch.encode(outputs_pct, heartbeat)
         return xch.decode(self.transport.cycle(line, xch.expect_lines, xch.is_current), heartbeat)
 
     # -- programs ------------------------------------------------------------------------------

@@ -31,7 +31,7 @@ import numpy as np
 
 from umac_ctrl.errors import UsageError
 from umac_ctrl.pmac import commands
-from umac_ctrl.pmac.errors import PmacCommError, PmacError
+from umac_ctrl.pmac.errors import GuardError, PmacCommError, PmacError
 from umac_ctrl.pmac.exchange import CycleExchange
 from umac_ctrl.pmac.wire import I10_NUMERATOR
 from umac_ctrl.runtime.clock import Clock
@@ -55,6 +55,16 @@ KILL_ATTEMPTS = 3
 KILL_TIMEOUT_S = 0.05
 KILL_BUDGET_S = 1.0
 _VERSION = re.compile(r"\d+\.\d+")
+
+
+def _line_ahead(xch: CycleExchange, outputs_pct: np.ndarray,
+                heartbeat: int) -> tuple[int, str] | None:
+    """(heartbeat, the request line of that cycle) written now, or None where the guard refuses
+    the outputs: then the exchange writes the line at its deadline and refuses it there."""
+    try:
+        return heartbeat, xch.encode(outputs_pct, heartbeat)
+    except GuardError:
+        return None
 
 
 class StartupError(Exception):
@@ -279,6 +289,9 @@ class ControlService:
         sched.start()
         stats.started_ns = sched.t0_ns
         abort: Abort | None = None
+        # The request line of the next cycle, written as soon as its outputs are known, so
+        # that the exchange at the deadline begins with the send: (heartbeat, line).
+        ahead: tuple[int, str] | None = None
         while True:
             late_ns = sched.wait()
             k = sched.cycle
@@ -292,8 +305,10 @@ class ControlService:
             t = k * dt
             t0 = clock.now_ns()
             comm_fail = False
+            line = ahead[1] if ahead is not None and ahead[0] == k else None
+            ahead = None
             try:
-                reading = pmac.exchange(xch, cyc.pct, k)
+                reading = pmac.exchange(xch, cyc.pct, k, line)
             except PmacCommError as exc:
                 comm_fail = True
                 stats.comm_failures += 1
@@ -309,6 +324,7 @@ class ControlService:
                     tracking.add(t, cyc.e)
                     if cyc.saturated:
                         stats.saturated_cycles += 1
+                    ahead = _line_ahead(xch, cyc.pct, k + 1)
             t2 = clock.now_ns()
             late_us = late_ns * 1e-3
             compute_us = (t2 - t1) * 1e-3
