@@ -61,7 +61,7 @@ MAX_PLANS = 256  # shapes remembered; a host sending ever new shapes only refill
 # not looked behind for: then the regex engine scans for it instead of trying every position
 # (half the cost of the split).
 _SLOT = re.compile(r"([=Oo])(-?(?:[0-9]+\.?[0-9]*|\.[0-9]+))")
-_HOLE = "\x00"  # a slot in the joined shape text
+_HOLE = "\x00"  # a slot's number, in a shape
 _BLANK = " \t"  # what the interpreter's scanner skips between tokens
 _OPERATORS = "+-*/%&|^"  # would carry a written value on into an expression
 _ENDS_LETTER = ("", " ", "\t", "#")  # after P/V/F: no keyword or variable can start there
@@ -119,7 +119,7 @@ class PlanCache:
 
     def __init__(self, interpreter: Interpreter) -> None:
         self.interpreter = interpreter
-        self._plans: dict[tuple[str, ...], Plan | None] = {}
+        self._plans: dict[str, Plan | None] = {}
 
     def run_line(self, port: Port, line: str) -> Result:
         """Execute one command line: (data lines, ERR code or None), as the interpreter."""
@@ -127,6 +127,8 @@ class PlanCache:
         if it.state.open_buffer is not None:
             return it.run_line(port, line)
         shape, values = split_slots(line)
+        if shape is None:
+            return it.run_line(port, line)
         try:
             plan = self._plans[shape]
         except KeyError:
@@ -138,31 +140,32 @@ class PlanCache:
         return plan.run(port, line, values)
 
 
-def python_split_slots(line: str) -> tuple[tuple[str, ...], list[str]]:
-    """``line`` cut at its slots: (its shape — the text before the first slot, then each
-    slot's letter and the text after its number — and the slots' numbers). The reference of
-    the compiled ``split_slots``."""
+def python_split_slots(line: str) -> tuple[str | None, list[str]]:
+    """``line`` cut at its slots: (its shape — the line with each slot's number replaced by a
+    hole, ``\\x00`` — and the slots' numbers), or (None, []) for a line that has a ``\\x00``
+    of its own, which a hole could not be told from. The reference of the compiled
+    ``split_slots``."""
+    if _HOLE in line:
+        return None, []
     parts = _SLOT.split(line)  # text, letter, number, text, letter, number, …, text
     values = parts[2::3]
-    del parts[2::3]
-    return tuple(parts), values
+    parts[2::3] = [_HOLE] * len(values)
+    return "".join(parts), values
 
 
 #: ``python_split_slots``, compiled where the install built src/umac_ctrl/_pmactext.c: the
-#: same parts, found by one pass where the regex engine tries a match at every character
-#: (docs/benchmarks.md, 2026-12-21 night).
-split_slots: Callable[[str], tuple[tuple[str, ...], list[str]]] = (
+#: same shape and numbers, found by one pass where the regex engine tries a match at every
+#: character, and the shape one str, hashed once to find its plan, where a tuple of the
+#: texts between the slots was hashed part by part (docs/benchmarks.md, 2026-12-24).
+split_slots: Callable[[str], tuple[str | None, list[str]]] = (
     python_split_slots if text_kernels is None else text_kernels.split_slots)
 
 
-def compile_shape(shape: tuple[str, ...], it: Interpreter) -> Plan | None:
-    """The plan of a shape (the texts between slots, each slot's letter between them), or None
-    when it is outside the grammar."""
-    if any(_HOLE in part for part in shape):
-        return None
-    text = "".join(part + _HOLE if i % 2 else part for i, part in enumerate(shape))
+def compile_shape(shape: str, it: Interpreter) -> Plan | None:
+    """The plan of a shape (the line with a hole for each slot's number), or None when it is
+    outside the grammar."""
     try:
-        ops = _Compiler(text.upper(), it).ops()
+        ops = _Compiler(shape.upper(), it).ops()
     except ValueError:  # a number int() refuses: the interpreter says what to answer
         return None
     if ops is None:

@@ -6,8 +6,8 @@
  *   character for character (tests/emulator/test_format_kernel.py). The cycle line's reply
  *   prints 14 numbers; in Python they took 9-15 % of its handling.
  * - split_slots: the emulator's cut of a host line into its shape and its numbers,
- *   hil_sim.plans.python_split_slots's parts, found by hand where the regex engine tried
- *   every position (tests/emulator/test_split_kernel.py).
+ *   hil_sim.plans.python_split_slots's, found by hand where the regex engine tried every
+ *   position, the shape one str (tests/emulator/test_split_kernel.py).
  * - plain_floats: the loop's reading of a reply of plain decimals,
  *   umac_ctrl.pmac.codec.python_plain_floats's values, the doubles float() gives (short
  *   decimals exactly by one division, the rest by PyOS_string_to_double), or None where it
@@ -105,6 +105,30 @@ static int append_part(PyObject *list, PyObject *line, Py_ssize_t start, Py_ssiz
     return r;
 }
 
+/* The line with each slot's number (line[cuts[2k]:cuts[2k+1]]) replaced by a NUL. */
+static PyObject *shape_of(PyObject *line, const Py_ssize_t *cuts, Py_ssize_t n_slots) {
+    Py_ssize_t n = PyUnicode_GET_LENGTH(line), size = n;
+    for (Py_ssize_t k = 0; k < n_slots; k++) size -= cuts[2 * k + 1] - cuts[2 * k] - 1;
+    PyObject *shape = PyUnicode_New(size, PyUnicode_MAX_CHAR_VALUE(line));
+    if (shape == NULL) return NULL;
+    int kind = PyUnicode_KIND(shape);
+    void *data = PyUnicode_DATA(shape);
+    Py_ssize_t from = 0, to = 0;
+    for (Py_ssize_t k = 0; k <= n_slots; k++) {
+        Py_ssize_t stop = k < n_slots ? cuts[2 * k] : n;
+        if (stop > from && PyUnicode_CopyCharacters(shape, to, line, from, stop - from) < 0) {
+            Py_DECREF(shape);
+            return NULL;
+        }
+        to += stop - from;
+        if (k < n_slots) {
+            PyUnicode_WRITE(kind, data, to++, 0);
+            from = cuts[2 * k + 1];
+        }
+    }
+    return shape;
+}
+
 static PyObject *split_slots(PyObject *self, PyObject *line) {
     (void)self;
     if (!PyUnicode_Check(line)) {
@@ -113,27 +137,42 @@ static PyObject *split_slots(PyObject *self, PyObject *line) {
     }
     int kind = PyUnicode_KIND(line);
     const void *data = PyUnicode_DATA(line);
-    Py_ssize_t n = PyUnicode_GET_LENGTH(line), text = 0;
-    PyObject *shape = PyList_New(0), *values = PyList_New(0), *out = NULL;
-    if (shape == NULL || values == NULL) goto done;
+    Py_ssize_t n = PyUnicode_GET_LENGTH(line), n_slots = 0, room = 16;
+    PyObject *values = PyList_New(0), *shape = NULL, *out = NULL;
+    Py_ssize_t local[32], *cuts = local; /* start and end of each number */
+    if (values == NULL) return NULL;
+    if (PyUnicode_FindChar(line, 0, 0, n, 1) >= 0) { /* a NUL of its own: no shape */
+        out = PyTuple_Pack(2, Py_None, values);
+        goto done;
+    }
     for (Py_ssize_t i = 0; i < n; i++) {
         Py_UCS4 c = PyUnicode_READ(kind, data, i);
         if (c != '=' && c != 'O' && c != 'o') continue;
         Py_ssize_t end = number_end(kind, data, n, i + 1);
         if (end < 0) continue;
-        if (append_part(shape, line, text, i) < 0 || append_part(shape, line, i, i + 1) < 0
-            || append_part(values, line, i + 1, end) < 0)
-            goto done;
-        text = end;
+        if (n_slots == room) {
+            Py_ssize_t *more = PyMem_Malloc(4 * room * sizeof *more);
+            if (more == NULL) {
+                PyErr_NoMemory();
+                goto done;
+            }
+            memcpy(more, cuts, 2 * room * sizeof *more);
+            if (cuts != local) PyMem_Free(cuts);
+            cuts = more;
+            room *= 2;
+        }
+        cuts[2 * n_slots] = i + 1;
+        cuts[2 * n_slots + 1] = end;
+        n_slots++;
+        if (append_part(values, line, i + 1, end) < 0) goto done;
         i = end - 1;
     }
-    if (append_part(shape, line, text, n) < 0) goto done;
-    PyObject *parts = PyList_AsTuple(shape);
-    if (parts != NULL) out = PyTuple_Pack(2, parts, values);
-    Py_XDECREF(parts);
+    shape = shape_of(line, cuts, n_slots);
+    if (shape != NULL) out = PyTuple_Pack(2, shape, values);
 done:
+    if (cuts != local) PyMem_Free(cuts);
     Py_XDECREF(shape);
-    Py_XDECREF(values);
+    Py_DECREF(values);
     return out;
 }
 
@@ -580,7 +619,8 @@ static PyMethodDef methods[] = {
     {"format_value", format_value, METH_O,
      "format_value(value) -> the number as the emulated PMAC prints it"},
     {"split_slots", split_slots, METH_O,
-     "split_slots(line) -> (shape, numbers): the text around the slots, and their numbers"},
+     "split_slots(line) -> (shape, numbers): the line with a NUL for each slot's number "
+     "(None if it has a NUL of its own), and the numbers"},
     {"plain_floats", plain_floats, METH_O,
      "plain_floats(lines) -> the floats of a list of plain decimals, or None"},
     {"fixed_line", fixed_line, METH_VARARGS,
