@@ -208,17 +208,19 @@ def test_udp_retries_reads_once_but_never_writes(udp_peer, mini):
 
 
 def test_udp_late_reply_is_never_taken_for_the_current_one(udp_peer, mini):
-    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=0.3, retries=0)
+    # Each later request has the whole time-out, 1 s, to be answered by the peer's thread:
+    # a 0.3-s one failed once in a full run (a pause of the test process, not of the link).
+    t = open_transport(f"udp://127.0.0.1:{udp_peer.port}", timeout_s=1.0, retries=0)
     with Pmac(t) as p:
         mini.p[1] = 111.0
         mini.p[2] = 222.0
-        udp_peer.late, udp_peer.late_s = 1, 0.6
+        udp_peer.late, udp_peer.late_s = 1, 1.5
         start = time.monotonic()
         with pytest.raises(PmacTimeout):
             p.get_var("P", 1)
-        # The late "111" is sent 0.6 s after its request, while the next requests wait; it
+        # The late "111" is sent 1.5 s after its request, while the next requests wait; it
         # must never be their answer. Ask until well after it was due.
-        while time.monotonic() < start + 1.0:
+        while time.monotonic() < start + 2.0:
             assert p.get_var("P", 2) == 222.0
         assert len(set(udp_peer.sources)) >= 2  # a fresh port after the timeout
 
