@@ -419,7 +419,7 @@ enum { OP_AMP_BIT, OP_OPEN_LOOP, OP_SET_P, OP_MOTOR_READ, OP_P_READ };
 static PyObject *s_motors, *s_p, *s_mdefs, *s_cs, *s_runner, *s_motor, *s_mode,
     *s_open_loop_pct, *s_zero, *s_one;
 
-/* The op's item i: a motor of st.motors (borrowed), or NULL when st has no such motor. */
+/* The motor the op names (its item 1) in st.motors, borrowed; NULL when there is none. */
 static PyObject *op_motor(PyObject *op, PyObject *motors) {
     return PyDict_GetItemWithError(motors, PyTuple_GET_ITEM(op, 1));
 }
@@ -511,6 +511,10 @@ static int open_loop(PyObject *m, PyObject *open_state, double v) {
     Py_ssize_t n = PyTuple_GET_SIZE(open_state);
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *pair = PyTuple_GET_ITEM(open_state, i);
+        if (!PyTuple_Check(pair) || PyTuple_GET_SIZE(pair) != 2) {
+            PyErr_SetString(PyExc_TypeError, "run_plan: the open-loop state is (name, value) pairs");
+            return -1;
+        }
         if (PyObject_SetAttr(m, PyTuple_GET_ITEM(pair, 0), PyTuple_GET_ITEM(pair, 1)) < 0)
             return -1;
     }

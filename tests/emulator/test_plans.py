@@ -169,6 +169,10 @@ def test_the_compiled_runner_refuses_a_malformed_program(pair):
         assert text_kernels.run_plan(program((plans._OPEN_LOOP, 1, slot)), port, ["5"],
                                      st) is None
     assert text_kernels.run_plan(program([plans._P_READ, 1], reads=1), port, [], st) is None
+    bad_state = ((((plans._OPEN_LOOP, 1, 0),), True, 0, MotorMode.KILLED, ("mode",), None,
+                  _AMP_BITS))
+    with pytest.raises(TypeError, match="pairs"):
+        text_kernels.run_plan(bad_state, port, ["5"], st)
 
 
 def test_an_open_buffer_takes_a_planned_line_into_the_program(pair):
