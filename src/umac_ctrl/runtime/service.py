@@ -57,12 +57,11 @@ KILL_BUDGET_S = 1.0
 _VERSION = re.compile(r"\d+\.\d+")
 
 
-def _line_ahead(xch: CycleExchange, outputs_pct: np.ndarray,
-                heartbeat: int) -> tuple[int, str] | None:
-    """(heartbeat, the request line of that cycle) written now, or None where the guard refuses
-    the outputs: then the exchange writes the line at its deadline and refuses it there."""
+def _line_ahead(xch: CycleExchange, outputs_pct: np.ndarray, heartbeat: int) -> str | None:
+    """The request line of cycle ``heartbeat`` written now, or None where the guard refuses the
+    outputs: then the exchange writes the line at its deadline and refuses it there."""
     try:
-        return heartbeat, xch.encode(outputs_pct, heartbeat)
+        return xch.encode(outputs_pct, heartbeat)
     except GuardError:
         return None
 
@@ -289,9 +288,10 @@ class ControlService:
         sched.start()
         stats.started_ns = sched.t0_ns
         abort: Abort | None = None
-        # The request line of the next cycle, written as soon as its outputs are known, so
-        # that the exchange at the deadline begins with the send: (heartbeat, line).
-        ahead: tuple[int, str] | None = None
+        # The request line of cycle k_ahead, written as soon as its outputs are known, so that
+        # the exchange at the deadline begins with the send.
+        line_ahead: str | None = None
+        k_ahead = -1
         while True:
             late_ns = sched.wait()
             k = sched.cycle
@@ -305,8 +305,7 @@ class ControlService:
             t = k * dt
             t0 = clock.now_ns()
             comm_fail = False
-            line = ahead[1] if ahead is not None and ahead[0] == k else None
-            ahead = None
+            line = line_ahead if k_ahead == k else None
             try:
                 reading = pmac.exchange(xch, cyc.pct, k, line)
             except PmacCommError as exc:
@@ -324,7 +323,7 @@ class ControlService:
                     tracking.add(t, cyc.e)
                     if cyc.saturated:
                         stats.saturated_cycles += 1
-                    ahead = _line_ahead(xch, cyc.pct, k + 1)
+                    line_ahead, k_ahead = _line_ahead(xch, cyc.pct, k + 1), k + 1
             t2 = clock.now_ns()
             late_us = late_ns * 1e-3
             compute_us = (t2 - t1) * 1e-3
