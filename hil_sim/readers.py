@@ -33,10 +33,7 @@ class Readers:
 
     def select(self, timeout: float) -> list[tuple[Any, Any]]:
         """(file object, data) of each readable one, waiting at most ``timeout`` s (>= 0)."""
-        try:
-            ready, _w, _x = select.select(self._fds, (), (), timeout)
-        except InterruptedError:
-            return []
+        ready, _w, _x = select.select(self._fds, (), (), timeout)  # retried on EINTR (PEP 475)
         entries = self._entries
         return [entries[fd] for fd in ready]
 
