@@ -54,3 +54,19 @@ def test_each_line_carries_its_heartbeat_and_the_outputs_of_the_control_before(c
         skipped += before != hb - 1
         assert pct == outputs[before], hb
     assert skipped >= 1  # a line rewritten for a later heartbeat than it was written for
+
+
+def test_outputs_the_guard_refuses_are_not_written_ahead():
+    """The line is then written at the deadline, where the guard refuses it before anything is
+    sent (``Pmac.exchange``), as before lines were written ahead."""
+    from umac_ctrl.pmac import CycleExchange
+    from umac_ctrl.pmac.errors import GuardError
+    from umac_ctrl.runtime.service import _line_ahead
+
+    xch = CycleExchange([1, 2, 3, 4, 5, 6], 1000, 1001)
+    good = [1.5, -2.0, 0.0, 100.0, -100.0, 0.25]
+    assert _line_ahead(xch, good, 7) == xch.encode(good, 7)
+    for bad in ([150.0, *good[1:]], [float("nan"), *good[1:]], good[:5]):
+        assert _line_ahead(xch, bad, 8) is None
+        with pytest.raises(GuardError):
+            xch.encode(bad, 8)
