@@ -299,10 +299,13 @@ def compiled_program(it: Interpreter, ops: list[Op]) -> Program | None:
             program.append((_SET_P, arg, k))
         elif kind == "P":
             program.append((_P_READ, arg))
-        elif kind == "M" and (amp := _AMP_BITS.get(st.mdefs.get(arg))) is not None:  # type: ignore[arg-type]
-            program.append((_AMP_BIT, arg, [st.mdefs[arg], amp]))  # type: ignore[index]
+        elif kind == "M":
+            d = st.mdefs.get(arg)  # type: ignore[call-overload]
+            if d not in _AMP_BITS:
+                return None  # an M-variable read through memory
+            program.append((_AMP_BIT, arg, [d, _AMP_BITS[d]]))
         else:
-            return None  # an I-variable's print format, an M-variable read through memory
+            return None  # an I-variable's print format
         reads += kind in (_READ, "P", "M")
     return tuple(program), opens, reads, MotorMode.KILLED, OPEN_LOOP_STATE, motor, _AMP_BITS
 
